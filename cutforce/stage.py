@@ -40,6 +40,11 @@ class StageParameters:
         Designed current-loop bandwidth [rad/s] (catalog).
     omega_comp : float
         Identified extra current-response lag [rad/s]; ``inf`` for none.
+    comp_order : {1, 2}
+        Order of the extra lag: ``ω/(s+ω)`` (the paper's Eq. 8) or
+        ``ω²/(s² + 2ζωs + ω²)`` with ω = ``omega_comp`` and ζ = ``comp_damping``.
+    comp_damping : float
+        ζ of a second-order extra lag (unused for order 1).
     current_dead_time, motor_dead_time, table_dead_time : float
         Identified dead times of the logged current command, motor angle and table
         position [s] (paper: 0, 0.7 ms and 0.3 ms).
@@ -59,6 +64,8 @@ class StageParameters:
     table_damping: float = 0.0
     omega_cc: float = 4000.0
     omega_comp: float = math.inf
+    comp_order: int = 1
+    comp_damping: float = 1.0
     current_dead_time: float = 0.0
     motor_dead_time: float = 0.0
     table_dead_time: float = 0.0
@@ -75,6 +82,11 @@ class StageParameters:
                 raise ValueError(f"stage parameter {name!r} must be >= 0")
         if not self.omega_cc > 0 or not self.omega_comp > 0:
             raise ValueError("omega_cc and omega_comp must be positive (inf for no lag)")
+        if self.comp_order not in (1, 2) or not self.comp_damping > 0:
+            raise ValueError(
+                f"comp_order must be 1 or 2 and comp_damping positive, got {self.comp_order!r},"
+                f" {self.comp_damping!r}"
+            )
 
     @property
     def R(self) -> float:

@@ -186,6 +186,38 @@ class MultiMassChain:
         return float(sum(e.inertia / self.R**2 if e.kind == "rotary" else e.inertia
                          for e in self.elements))
 
+    def equivalent_stiffnesses(self) -> np.ndarray:
+        """Spring stiffnesses referred to the table [N/m]: torsional ones divided by R²."""
+        out = []
+        for i, spring in enumerate(self.springs):
+            rotary = self.elements[i].kind == "rotary" and self.elements[i + 1].kind == "rotary"
+            out.append(spring.stiffness / self.R**2 if rotary else spring.stiffness)
+        return np.array(out)
+
+    def dual_inertia_split(self) -> tuple[float, float, int]:
+        """Lump the chain into the two inertias of Eq. (7): cut at the softest spring.
+
+        Between the motor (element 0) and the table element the softest spring, referred
+        to the table (:meth:`equivalent_stiffnesses`), is the one the dual-inertia model
+        keeps: the elements before it move with the motor encoder, those after it with the
+        linear encoder, below the modes of the stiffer springs. Every element beyond the
+        table is lumped with the table.
+
+        Returns
+        -------
+        motor_inertia : float
+            J_r = R² Σ m_i r_i² over the elements up to the cut [kg·m²].
+        table_mass : float
+            M_t = Σ m_i r_i² over the elements after the cut [kg].
+        cut : int
+            Index of the spring kept (it joins elements ``cut`` and ``cut + 1``).
+        """
+        r2 = self.R**2
+        mass = np.array([e.inertia / r2 if e.kind == "rotary" else e.inertia
+                         for e in self.elements])  # table-equivalent [kg]
+        cut = int(np.argmin(self.equivalent_stiffnesses()[: self.table_index]))
+        return float(mass[: cut + 1].sum() * r2), float(mass[cut + 1 :].sum()), cut
+
     def resonance_frequencies(self) -> np.ndarray:
         """Undamped natural frequencies of the flexible modes [Hz], ascending."""
         mass, _, stiff = self.matrices()

@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING
 import numba
 import numpy as np
 
-from cutforce.observers._kernel import OK, STARTUP, friction_step
+from cutforce.observers._kernel import OK, STARTUP, delayed, friction_step
 from cutforce.observers.base import DEFAULT_VELOCITY_CUTOFF
 
 if TYPE_CHECKING:
@@ -44,7 +44,10 @@ PAR_MIN_SPEED = 7  # [m/s]
 PAR_BETA = 8  # smoothing factor of the direction velocity
 PAR_SETTLE = 9  # settling samples after friction compensation switches
 PAR_COVER_SPEED = 10  # [m/s]
-N_PAR = 11
+PAR_FRACTIONAL = 11  # 1: positions through the fractional-delay interpolator
+PAR_MOTOR_TAPS = 12  # four taps
+PAR_TABLE_TAPS = 16  # four taps
+N_PAR = 20
 
 _NO_FRICTION_GRID = np.array([0.0, 1.0, 1.0, 0.0, 1.0, 0.0, 0.0])
 _NO_FRICTION_VALUES = np.zeros((2, 1))
@@ -76,6 +79,11 @@ def kalman_kernel(
     cover_speed = par[PAR_COVER_SPEED]
     beta = par[PAR_BETA]
     settle = int(par[PAR_SETTLE])
+    frac = par[PAR_FRACTIONAL] > 0.0
+    hm0, hm1 = par[PAR_MOTOR_TAPS], par[PAR_MOTOR_TAPS + 1]
+    hm2, hm3 = par[PAR_MOTOR_TAPS + 2], par[PAR_MOTOR_TAPS + 3]
+    ht0, ht1 = par[PAR_TABLE_TAPS], par[PAR_TABLE_TAPS + 1]
+    ht2, ht3 = par[PAR_TABLE_TAPS + 2], par[PAR_TABLE_TAPS + 3]
     bx = HEADER
     bi = HEADER + n
     bm = bi + ring
@@ -111,9 +119,14 @@ def kalman_kernel(
         state[bt + (j & mask)] = table_position[k]
         # shift registers T1, T2, T3 (paper Fig. 9): every signal as late as the latest
         w = state[bi + ((j - n1) & mask)]
-        m0 = state[bm + ((j - n2) & mask)]
-        t0 = state[bt + ((j - n3) & mask)]
-        t1 = state[bt + ((j - n3 - 1) & mask)]
+        if frac:  # fractional dead times: interpolated positions
+            m0 = delayed(state, bm, j - n2, mask, hm0, hm1, hm2, hm3)
+            t0 = delayed(state, bt, j - n3, mask, ht0, ht1, ht2, ht3)
+            t1 = delayed(state, bt, j - n3 - 1, mask, ht0, ht1, ht2, ht3)
+        else:
+            m0 = state[bm + ((j - n2) & mask)]
+            t0 = state[bt + ((j - n3) & mask)]
+            t1 = state[bt + ((j - n3 - 1) & mask)]
         vs += beta * ((t0 - t1) * inv_dt - vs)  # smoothed v_t for the friction direction
         if j == 0:
             # x̂ = (I − Ā)⁻¹ (B̄ [w, 0] + L y): the estimator's rest state for these signals
@@ -192,6 +205,10 @@ def pack_parameters(
     par[PAR_STARTUP] = startup
     par[PAR_SETTLE] = settle
     par[PAR_RING] = ring
+    if shifts.fractional:
+        par[PAR_FRACTIONAL] = 1.0
+        par[PAR_MOTOR_TAPS : PAR_MOTOR_TAPS + 4] = shifts.motor_taps
+        par[PAR_TABLE_TAPS : PAR_TABLE_TAPS + 4] = shifts.table_taps
     if friction is not None:
         fgrid, fvals = friction.kernel_arrays()
         par[PAR_USE_FRICTION] = 1.0

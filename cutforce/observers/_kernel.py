@@ -7,8 +7,12 @@ calls lives in one float64 ``state`` array, so any chunking gives the same arith
 the same order, bit for bit.
 
 State layout (``HEADER`` entries, then three ring buffers of length ``L`` = a power of two):
-``[count, v_smooth, ξ0, ξ1, z00, z01, z10, z11, settle countdown, last friction row,
+``[count, v_smooth, ξ0, ξ1, z00, z01, z10, z11, settle countdown, last friction row, ξ2,
 current ring, motor ring, table ring]``.
+
+With fractional dead times (``PAR_FRACTIONAL``) each position read is the four-tap
+interpolation :func:`delayed` instead of one ring entry; whole-sample alignment takes the
+single entry (the arithmetic of the default path is unchanged).
 
 Parameter vector ``par`` (float64), see :data:`PAR_*` indices below.
 Status codes written per sample: see :data:`OK`, :data:`STARTUP`, :data:`SLOW`,
@@ -22,7 +26,7 @@ import math
 import numba
 import numpy as np
 
-HEADER = 10
+HEADER = 11
 
 PAR_C_CURRENT = 0  # K_t / R                      [N/A]
 PAR_C_ALPHA = 1  # coefficient of α_m            [N per rad/s²]
@@ -40,7 +44,10 @@ PAR_MIN_SPEED = 12  # [m/s]
 PAR_BETA = 13  # smoothing factor of the direction velocity
 PAR_SETTLE = 14  # LPF settling samples after friction compensation switches
 PAR_COVER_SPEED = 15  # [m/s] from here an uncovered position is an error, below only invalid
-N_PAR = 16
+PAR_FRACTIONAL = 16  # 1: positions through the fractional-delay interpolator
+PAR_MOTOR_TAPS = 17  # four taps
+PAR_TABLE_TAPS = 21  # four taps
+N_PAR = 25
 
 OK = 0  #: valid estimate
 STARTUP = 1  #: uses samples from before the first input
@@ -66,6 +73,13 @@ def _interp(fgrid, fvals, row, x):
     i = math.floor(u)
     frac = u - i
     return fvals[row, i] + frac * (fvals[row, i + 1] - fvals[row, i]), covered
+
+
+@numba.njit(cache=True, inline="always")
+def delayed(state, base, j, mask, h0, h1, h2, h3):
+    """Four-tap interpolation of ring ``base`` at sample j: Σ_i h_i x[j − i] (Lagrange)."""
+    return (h0 * state[base + (j & mask)] + h1 * state[base + ((j - 1) & mask)]
+            + h2 * state[base + ((j - 2) & mask)] + h3 * state[base + ((j - 3) & mask)])
 
 
 @numba.njit(cache=True, _nrt=False)  # per sample: no reference counting (no allocation)
@@ -147,13 +161,20 @@ def observer_kernel(
     cover_speed = par[PAR_COVER_SPEED]
     beta = par[PAR_BETA]
     settle = int(par[PAR_SETTLE])
+    frac = par[PAR_FRACTIONAL] > 0.0
+    hm0, hm1 = par[PAR_MOTOR_TAPS], par[PAR_MOTOR_TAPS + 1]
+    hm2, hm3 = par[PAR_MOTOR_TAPS + 2], par[PAR_MOTOR_TAPS + 3]
+    ht0, ht1 = par[PAR_TABLE_TAPS], par[PAR_TABLE_TAPS + 1]
+    ht2, ht3 = par[PAR_TABLE_TAPS + 2], par[PAR_TABLE_TAPS + 3]
     bi = HEADER
     bm = HEADER + ring
     bt = HEADER + 2 * ring
     aux = pos_out.shape[0] > 0
-    r0, r1, g2, g1 = hc[0], hc[1], hc[2], hc[3]
-    p00, p01, p10, p11 = hc[4], hc[5], hc[6], hc[7]
-    gm0, gm1 = hc[8], hc[9]
+    r0, r1, r2, g2, g1 = hc[0], hc[1], hc[2], hc[3], hc[4]
+    p00, p01, p02 = hc[5], hc[6], hc[7]
+    p10, p11, p12 = hc[8], hc[9], hc[10]
+    p20, p21, p22 = hc[11], hc[12], hc[13]
+    gm0, gm1, gm2 = hc[14], hc[15], hc[16]
     nsec = sos.shape[0]
     b00, b01, b02, a01, a02 = sos[0, 0], sos[0, 1], sos[0, 2], sos[0, 4], sos[0, 5]
     b10, b11, b12, a11, a12 = 0.0, 0.0, 0.0, 0.0, 0.0
@@ -170,11 +191,13 @@ def observer_kernel(
         state[1] = 0.0
         state[8] = 0.0
         state[9] = -1.0
-        state[2] = hc[10] * current[0]
-        state[3] = hc[11] * current[0]
+        state[2] = hc[17] * current[0]
+        state[3] = hc[18] * current[0]
+        state[10] = hc[19] * current[0]
     vs = state[1]
     xi0 = state[2]
     xi1 = state[3]
+    xi2 = state[10]
     z00, z01, z10, z11 = state[4], state[5], state[6], state[7]
     countdown = int(state[8])
     last_row = int(state[9])  # -1: friction not subtracted at the previous sample
@@ -187,17 +210,27 @@ def observer_kernel(
         # shift registers T1, T2, T3 (Fig. 9)
         w2 = state[bi + ((j - n1 - 2) & mask)]
         w1 = state[bi + ((j - n1 - 1) & mask)]
-        m0 = state[bm + ((j - n2) & mask)]
-        m1 = state[bm + ((j - n2 - 1) & mask)]
-        m2 = state[bm + ((j - n2 - 2) & mask)]
-        t0 = state[bt + ((j - n3) & mask)]
-        t1 = state[bt + ((j - n3 - 1) & mask)]
-        t2 = state[bt + ((j - n3 - 2) & mask)]
+        if frac:  # fractional dead times: interpolated positions
+            m0 = delayed(state, bm, j - n2, mask, hm0, hm1, hm2, hm3)
+            m1 = delayed(state, bm, j - n2 - 1, mask, hm0, hm1, hm2, hm3)
+            m2 = delayed(state, bm, j - n2 - 2, mask, hm0, hm1, hm2, hm3)
+            t0 = delayed(state, bt, j - n3, mask, ht0, ht1, ht2, ht3)
+            t1 = delayed(state, bt, j - n3 - 1, mask, ht0, ht1, ht2, ht3)
+            t2 = delayed(state, bt, j - n3 - 2, mask, ht0, ht1, ht2, ht3)
+        else:
+            m0 = state[bm + ((j - n2) & mask)]
+            m1 = state[bm + ((j - n2 - 1) & mask)]
+            m2 = state[bm + ((j - n2 - 2) & mask)]
+            t0 = state[bt + ((j - n3) & mask)]
+            t1 = state[bt + ((j - n3 - 1) & mask)]
+            t2 = state[bt + ((j - n3 - 2) & mask)]
         # Eq. (8): actual current H(s)·I_cmd, triangle-averaged around t_{j-1}
-        i_bar = r0 * xi0 + r1 * xi1 + g2 * w2 + g1 * w1
-        nxi0 = p00 * xi0 + p01 * xi1 + gm0 * w2
-        xi1 = p10 * xi0 + p11 * xi1 + gm1 * w2
+        i_bar = r0 * xi0 + r1 * xi1 + r2 * xi2 + g2 * w2 + g1 * w1
+        nxi0 = p00 * xi0 + p01 * xi1 + p02 * xi2 + gm0 * w2
+        nxi1 = p10 * xi0 + p11 * xi1 + p12 * xi2 + gm1 * w2
+        xi2 = p20 * xi0 + p21 * xi1 + p22 * xi2 + gm2 * w2
         xi0 = nxi0
+        xi1 = nxi1
         # backward differences, all centred on t_{j-1}
         alpha = (m0 - 2.0 * m1 + m2) * inv_dt2  # α_m
         omega = (m0 - m2) * half_inv_dt  # ω_m
@@ -243,6 +276,7 @@ def observer_kernel(
     state[1] = vs
     state[2] = xi0
     state[3] = xi1
+    state[10] = xi2
     state[4], state[5], state[6], state[7] = z00, z01, z10, z11
     state[8] = countdown
     state[9] = last_row

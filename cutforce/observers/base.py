@@ -15,7 +15,10 @@ t_k − ``delay`` with ``delay = (dead_samples + 1) · sample_period``:
 
 * with ``lag_compensation=True``: every signal is shifted to the most delayed one
   (dead times rounded to whole samples), so ``dead_samples`` is the largest rounded dead
-  time of the stage (paper: 14 samples = 0.7 ms at 50 µs, delay 0.75 ms);
+  time of the stage (paper: 14 samples = 0.7 ms at 50 µs, delay 0.75 ms); with
+  ``fractional_delay=True`` the positions are delayed by their exact fractional amounts
+  and ``dead_samples`` is one more than the largest dead time rounded up
+  (:func:`~cutforce.observers.lag.alignment`);
 * with ``lag_compensation=False``: the logged signals are taken as simultaneous and
   undelayed, ``delay`` is one sample.
 
@@ -156,6 +159,9 @@ class ForceObserver:
     velocity_cutoff : float or None
         Cutoff [Hz] of the first-order low-pass on the table velocity whose sign picks the
         friction direction; None: the friction map's, else 20 Hz.
+    fractional_delay : bool
+        With lag compensation, delay the positions by their fractional dead times
+        (third-order Lagrange interpolation) instead of rounding to whole samples.
     """
 
     method: ClassVar[str] = ""
@@ -171,6 +177,7 @@ class ForceObserver:
         sample_period: float = 50e-6,
         viscous: bool = False,
         velocity_cutoff: float | None = None,
+        fractional_delay: bool = False,
     ) -> None:
         if not sample_period > 0:
             raise ValueError(f"sample_period must be positive, got {sample_period}")
@@ -189,10 +196,14 @@ class ForceObserver:
         self.friction = friction
         self.sample_period = float(sample_period)
         self.viscous = bool(viscous)
+        self.fractional_delay = bool(fractional_delay)
 
         if self.lag_compensation:
-            self._alignment = alignment(stage, sample_period)
-            model = current_response_model(stage.omega_cc, stage.omega_comp, sample_period)
+            self._alignment = alignment(stage, sample_period, self.fractional_delay)
+            model = current_response_model(
+                stage.omega_cc, stage.omega_comp, sample_period, stage.comp_order,
+                stage.comp_damping,
+            )
         else:
             self._alignment = NO_ALIGNMENT
             model = current_response_model(math.inf, math.inf, sample_period)
@@ -222,6 +233,10 @@ class ForceObserver:
         par[kern.PAR_STARTUP] = self._startup
         par[kern.PAR_SETTLE] = settle
         par[kern.PAR_RING] = self._ring
+        if self._alignment.fractional:
+            par[kern.PAR_FRACTIONAL] = 1.0
+            par[kern.PAR_MOTOR_TAPS : kern.PAR_MOTOR_TAPS + 4] = self._alignment.motor_taps
+            par[kern.PAR_TABLE_TAPS : kern.PAR_TABLE_TAPS + 4] = self._alignment.table_taps
         if friction is not None:
             self._fgrid, self._fvals = friction.kernel_arrays()
             par[kern.PAR_USE_FRICTION] = 1.0

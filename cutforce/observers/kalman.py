@@ -48,6 +48,7 @@ import scipy.linalg
 import scipy.signal
 
 from cutforce.models.chain import MultiMassChain
+from cutforce.models.current import lag_state_space
 from cutforce.models.statespace import StateSpace
 from cutforce.observers import _kalman_kernel as kk
 from cutforce.observers._kernel import ring_length
@@ -146,6 +147,8 @@ def build_model(
     omega_comp: float = math.inf,
     harmonics: np.ndarray | None = None,
     position_scale: tuple[float, float] = (MOTOR_RESOLUTION, TABLE_RESOLUTION),
+    comp_order: int = 1,
+    comp_damping: float = 1.0,
 ) -> KalmanModel:
     """Augment the chain with H(s), the force state and oscillators; discretize exactly.
 
@@ -163,6 +166,8 @@ def build_model(
         K_t [N·m/A], T [s].
     omega_cc, omega_comp : float
         Current-response lags [rad/s]; ``inf`` leaves a factor out (then T_m = K_t·w).
+    comp_order, comp_damping
+        Order (1 or 2) and ζ of the extra lag (:func:`~cutforce.models.current.lag_state_space`).
     harmonics : ndarray, optional
         Oscillator frequencies [Hz].
     position_scale : (float, float)
@@ -178,25 +183,22 @@ def build_model(
     nyquist = 0.5 / sample_period
     if freqs.size and not np.all((freqs > 0) & (freqs < nyquist)):
         raise ValueError(f"harmonic frequencies must lie in (0, {nyquist:g}) Hz, got {freqs}")
-    lags = [w for w in (omega_cc, omega_comp) if math.isfinite(w)]
-    if any(not w > 0 for w in lags):
-        raise ValueError(f"current-response bandwidths must be positive, got {lags}")
+    if not (omega_cc > 0 and omega_comp > 0):
+        raise ValueError("current-response bandwidths must be positive, got"
+                         f" {omega_cc!r}, {omega_comp!r}")
+    a_lag, b_lag, c_lag = lag_state_space(omega_cc, omega_comp, comp_order, comp_damping)
     mech = chain.state_space()  # inputs [T_m, F_l]; F_l enters with its minus sign
-    nm, nl, nh = 2 * chain.n_elements, len(lags), freqs.size
+    nm, nl, nh = 2 * chain.n_elements, a_lag.shape[0], freqs.size
     i_force = nm + nl
     n = i_force + 1 + 2 * nh
     a = np.zeros((n + 1, n + 1))  # the last state is the force slope σ (first-order hold)
     b = np.zeros((n + 1, 2))
     a[:nm, :nm] = mech.A
     b_torque, b_load = mech.B[:, 0], mech.B[:, 1]
-    for i, w in enumerate(lags):
-        a[nm + i, nm + i] = -w
-        if i == 0:
-            b[nm, 0] = w  # ξ̇_1 = ω_cc (w − ξ_1)
-        else:
-            a[nm + i, nm + i - 1] = w  # ξ̇_2 = ω_comp (ξ_1 − ξ_2)
+    a[nm : nm + nl, nm : nm + nl] = a_lag  # ξ̇_1 = ω_cc (w − ξ_1), ξ̇_2 = ω_comp (ξ_1 − ξ_2)
+    b[nm : nm + nl, 0] = b_lag[:, 0]
     if nl:
-        a[:nm, nm + nl - 1] = torque_constant * b_torque  # T_m = K_t ξ_last
+        a[:nm, nm : nm + nl] = torque_constant * np.outer(b_torque, c_lag[0])  # T_m = K_t C ξ
     else:
         b[:nm, 0] = torque_constant * b_torque  # T_m = K_t w
     a[:nm, i_force] = b_load  # the force acts with the load force F_l
@@ -462,6 +464,9 @@ class KalmanObserver(ForceObserver):
         model (spindle speed [min⁻¹], teeth, number of multiples, spindle base frequency).
     harmonic_ratio : float
         Oscillator increment std relative to q_F (tracking width around each frequency).
+    fractional_delay : bool
+        With lag compensation, delay the positions by their fractional dead times
+        (:func:`~cutforce.observers.lag.alignment`).
     """
 
     method: ClassVar[str] = "kalman"
@@ -485,6 +490,7 @@ class KalmanObserver(ForceObserver):
         harmonics: int = 0,
         runout: bool = False,
         harmonic_ratio: float = HARMONIC_NOISE_RATIO,
+        fractional_delay: bool = False,
     ) -> None:
         if not sample_period > 0:
             raise ValueError(f"sample_period must be positive, got {sample_period}")
@@ -520,9 +526,10 @@ class KalmanObserver(ForceObserver):
         self.viscous = False
         self.current_noise = float(current_noise)
         self.harmonic_frequencies = freqs
+        self.fractional_delay = bool(fractional_delay)
 
         if self.lag_compensation:
-            self._alignment = alignment(stage, sample_period)
+            self._alignment = alignment(stage, sample_period, self.fractional_delay)
             wcc, wcomp = stage.omega_cc, stage.omega_comp
         else:
             self._alignment = NO_ALIGNMENT
@@ -530,6 +537,7 @@ class KalmanObserver(ForceObserver):
         self.model = build_model(
             chain, stage.torque_constant, sample_period, omega_cc=wcc, omega_comp=wcomp,
             harmonics=freqs, position_scale=(motor_resolution, table_resolution),
+            comp_order=stage.comp_order, comp_damping=stage.comp_damping,
         )
         self.measurement_std = (motor_resolution / math.sqrt(12.0),
                                 table_resolution / math.sqrt(12.0))  # q / √12

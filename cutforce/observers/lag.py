@@ -3,16 +3,23 @@
 Two pieces, both computed once from :class:`~cutforce.stage.StageParameters`:
 
 * :func:`current_response_model` — the current response H(s) of Eq. (8),
-  ``H(s) = ωcc/(s+ωcc) · ωcomp/(s+ωcomp)`` (``ωcomp = inf``: no second lag), discretized
+  ``H(s) = ωcc/(s+ωcc) · ωcomp/(s+ωcomp)`` (``ωcomp = inf``: no second lag; optionally a
+  second-order extra lag ``ωcomp²/(s² + 2ζωcomp s + ωcomp²)``), discretized
   exactly for a staircase (zero-order-hold) current command, *averaged with the triangular
   kernel of the backward second difference* so that the current term and the acceleration
   terms of Eq. (7) describe the same instant (see :class:`CurrentModel`).
-* :func:`alignment` — integer-sample shift registers that make every logged signal as late as
-  the most delayed one (the paper's T1, T2, T3).
+* :func:`alignment` — shift registers that make every logged signal as late as the most
+  delayed one (the paper's T1, T2, T3).
 
-Dead times are rounded to whole samples (``round(dead_time / sample_period)``); a residual
-misalignment of at most half a sample per signal remains when they are not multiples of the
-sample period.
+By default dead times are rounded to whole samples (``round(dead_time / sample_period)``); a
+residual misalignment of at most half a sample per signal remains when they are not
+multiples of the sample period (25 µs at 50 µs: 3.6° at 400 Hz). With ``fractional=True``
+the positions are delayed by the exact fractional amount: an integer shift followed by a
+third-order Lagrange interpolator (:func:`lagrange_taps`, four taps, used with its delay in
+[1, 2) samples where its error is smallest: a magnitude error below 3·10⁻⁴ and a delay
+error below 0.002 µs up to 1 kHz at 50 µs). The current keeps a whole-sample shift (its
+dead time is 0 on every drive we know; the logged command is the reference), and the common
+delay grows by one sample so that no signal needs a sample from the future.
 """
 
 from __future__ import annotations
@@ -23,10 +30,13 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from cutforce.models.current import lag_state_space
 from cutforce.stage import StageParameters
 
 #: Maximum state dimension of the current model inside the numba kernel.
-MAX_CURRENT_STATES = 2
+MAX_CURRENT_STATES = 3
+#: Taps of the fractional-delay interpolator (third-order Lagrange).
+FRACTIONAL_TAPS = 4
 
 
 @dataclass(frozen=True)
@@ -45,18 +55,18 @@ class CurrentModel:
 
     Parameters
     ----------
-    r : ndarray, shape (2,)
-        Output row acting on ξ[j-2] (zero-padded).
+    r : ndarray, shape (m,)
+        Output row acting on ξ[j-2], zero-padded to m = max(2, n_states) entries.
     g2, g1 : float
         Weights of w[j-2] and w[j-1].
-    phi : ndarray, shape (2, 2)
+    phi : ndarray, shape (m, m)
         State transition over one sample (zero-padded).
-    gamma : ndarray, shape (2,)
+    gamma : ndarray, shape (m,)
         Input vector over one sample (zero-padded).
-    steady_state : ndarray, shape (2,)
+    steady_state : ndarray, shape (m,)
         State per unit constant current (used to start at rest).
     n_states : int
-        0 (no model), 1 or 2.
+        0 (no model) to :data:`MAX_CURRENT_STATES`.
     """
 
     r: np.ndarray
@@ -68,30 +78,27 @@ class CurrentModel:
     n_states: int
 
     def kernel_array(self) -> np.ndarray:
-        """Pack as ``[r0, r1, g2, g1, Φ00, Φ01, Φ10, Φ11, Γ0, Γ1, ss0, ss1]`` (float64)."""
+        """Pack as ``[r, g2, g1, Φ (row-major), Γ, steady state]``, padded to 3 states."""
+        m = MAX_CURRENT_STATES
+        k = self.r.shape[0]
+        phi = np.zeros((m, m))
+        phi[:k, :k] = self.phi
+
+        def pad(v: np.ndarray) -> np.ndarray:
+            return np.concatenate([v, np.zeros(m - k)])
+
         return np.concatenate(
-            [self.r, [self.g2, self.g1], self.phi.ravel(), self.gamma, self.steady_state]
+            [pad(self.r), [self.g2, self.g1], phi.ravel(), pad(self.gamma),
+             pad(self.steady_state)]
         ).astype(np.float64)
 
 
-def _lag_state_space(omegas: list[float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Series first-order lags ω/(s+ω) as (A, B, C) with unit DC gain."""
-    n = len(omegas)
-    a = np.zeros((n, n))
-    b = np.zeros((n, 1))
-    for i, w in enumerate(omegas):
-        a[i, i] = -w
-        if i == 0:
-            b[0, 0] = w
-        else:
-            a[i, i - 1] = w
-    c = np.zeros((1, n))
-    c[0, n - 1] = 1.0
-    return a, b, c
-
-
 def current_response_model(
-    omega_cc: float, omega_comp: float, sample_period: float
+    omega_cc: float,
+    omega_comp: float,
+    sample_period: float,
+    comp_order: int = 1,
+    comp_damping: float = 1.0,
 ) -> CurrentModel:
     """Discretize Eq. (8) for the kernel, averaged like the second difference.
 
@@ -103,6 +110,9 @@ def current_response_model(
         Extra identified lag [rad/s]; ``inf`` for none.
     sample_period : float
         Sample period [s].
+    comp_order, comp_damping
+        Order (1 or 2) and ζ of the extra lag
+        (:func:`~cutforce.models.current.lag_state_space`).
 
     Returns
     -------
@@ -111,16 +121,17 @@ def current_response_model(
     """
     if not sample_period > 0:
         raise ValueError(f"sample_period must be positive, got {sample_period}")
-    omegas = [w for w in (omega_cc, omega_comp) if math.isfinite(w)]
-    for w in omegas:
+    for w in (omega_cc, omega_comp):
         if not w > 0:
             raise ValueError(f"current-response bandwidths must be positive, got {w}")
-    n = len(omegas)
-    pad = MAX_CURRENT_STATES
+    if comp_order not in (1, 2):
+        raise ValueError(f"comp_order must be 1 or 2, got {comp_order!r}")
+    a, b, c = lag_state_space(omega_cc, omega_comp, comp_order, comp_damping)
+    n = a.shape[0]
+    pad = max(2, n)
     if n == 0:
         zero = np.zeros(pad)
         return CurrentModel(zero, 0.5, 0.5, np.zeros((pad, pad)), zero.copy(), zero.copy(), 0)
-    a, b, c = _lag_state_space(omegas)
     dt = sample_period
     # F = [[A, B], [0, 0]]: exp(F τ) = [[e^{Aτ}, Γ(τ)], [0, 1]]
     m = n + 1
@@ -156,27 +167,74 @@ def current_response_model(
     return CurrentModel(out_r, g2, g1, out_phi, out_gamma, out_ss, n)
 
 
+def lagrange_taps(delay: float) -> tuple[float, float, float, float]:
+    """Taps h of ``y[k] = Σ_i h_i x[k − i]`` ≈ x(t_k − delay·T): third-order Lagrange.
+
+    Parameters
+    ----------
+    delay : float
+        [samples], in [0, 3]; most accurate in [1, 2]. A whole number gives one tap 1, the
+        others exactly 0.
+
+    Returns
+    -------
+    tuple of 4 float
+    """
+    if not 0.0 <= delay <= 3.0:
+        raise ValueError(f"delay must lie in [0, 3] samples, got {delay!r}")
+    taps = []
+    for k in range(FRACTIONAL_TAPS):
+        h = 1.0
+        for i in range(FRACTIONAL_TAPS):
+            if i != k:
+                h *= (delay - i) / (k - i)  # h_k = Π_{i≠k} (d − i)/(k − i)
+        taps.append(float(h))
+    return tuple(taps)  # type: ignore[return-value]
+
+
 @dataclass(frozen=True)
 class Alignment:
-    """Integer-sample alignment of the three logged signals.
+    """Alignment of the three logged signals.
 
     Parameters
     ----------
     current_shift, motor_shift, table_shift : int
-        Shift-register lengths T1, T2, T3 in samples.
+        Shift-register lengths T1, T2, T3 in samples (with ``fractional``: the integer part
+        in front of each position's interpolator).
     dead_samples : int
-        Common dead time of the aligned signals [samples] (the largest rounded dead time).
+        Common dead time of the aligned signals [samples] (the largest rounded dead time;
+        with ``fractional`` one more than the largest dead time rounded up).
+    motor_taps, table_taps : tuple of float or None
+        Interpolator taps after the shift (:func:`lagrange_taps`); None: whole samples.
     """
 
     current_shift: int
     motor_shift: int
     table_shift: int
     dead_samples: int
+    motor_taps: tuple[float, ...] | None = None
+    table_taps: tuple[float, ...] | None = None
+
+    @property
+    def fractional(self) -> bool:
+        """Whether the positions pass a fractional-delay interpolator."""
+        return self.motor_taps is not None
 
     @property
     def max_shift(self) -> int:
-        """Longest shift register [samples]."""
-        return max(self.current_shift, self.motor_shift, self.table_shift)
+        """Oldest sample read [samples] (shift plus the interpolator's span)."""
+        span = FRACTIONAL_TAPS - 1 if self.fractional else 0
+        return max(self.current_shift, self.motor_shift + span, self.table_shift + span)
+
+    def position_delays(self) -> tuple[float, float]:
+        """Delays the alignment gives the motor angle and the table position [samples]."""
+        if not self.fractional:
+            return float(self.motor_shift), float(self.table_shift)
+        assert self.motor_taps is not None
+        assert self.table_taps is not None
+        k = np.arange(FRACTIONAL_TAPS)
+        return (self.motor_shift + float(np.dot(self.motor_taps, k)),
+                self.table_shift + float(np.dot(self.table_taps, k)))
 
 
 def _samples(value: float, sample_period: float) -> int:
@@ -184,7 +242,9 @@ def _samples(value: float, sample_period: float) -> int:
     return math.floor(value / sample_period + 0.5 + 1e-9)
 
 
-def alignment(stage: StageParameters, sample_period: float) -> Alignment:
+def alignment(
+    stage: StageParameters, sample_period: float, fractional: bool = False
+) -> Alignment:
     """Shift registers that delay every signal to the most delayed one.
 
     Parameters
@@ -193,6 +253,9 @@ def alignment(stage: StageParameters, sample_period: float) -> Alignment:
         Uses ``current_dead_time``, ``motor_dead_time`` and ``table_dead_time``.
     sample_period : float
         Sample period [s].
+    fractional : bool
+        Delay the positions by their exact fractional amounts (module docstring) instead
+        of rounding the dead times to whole samples.
 
     Returns
     -------
@@ -200,13 +263,25 @@ def alignment(stage: StageParameters, sample_period: float) -> Alignment:
         For the paper's 0 / 0.7 / 0.3 ms at 50 µs: shifts 14 / 0 / 8 samples
         (T1, T2, T3 = 0.7, 0, 0.4 ms), common dead time 14 samples.
     """
-    dead = [
-        _samples(stage.current_dead_time, sample_period),
-        _samples(stage.motor_dead_time, sample_period),
-        _samples(stage.table_dead_time, sample_period),
-    ]
-    top = max(dead)
-    return Alignment(top - dead[0], top - dead[1], top - dead[2], top)
+    current = _samples(stage.current_dead_time, sample_period)
+    if not fractional:
+        dead = [
+            current,
+            _samples(stage.motor_dead_time, sample_period),
+            _samples(stage.table_dead_time, sample_period),
+        ]
+        top = max(dead)
+        return Alignment(top - dead[0], top - dead[1], top - dead[2], top)
+    motor = stage.motor_dead_time / sample_period
+    table = stage.table_dead_time / sample_period
+    top = max(current, math.ceil(max(motor, table) - 1e-9) + 1)
+    shifts, taps = [], []
+    for dead in (motor, table):
+        delay = top - dead  # >= 1 sample
+        base = max(math.floor(delay + 1e-9) - 1, 0)
+        shifts.append(base)
+        taps.append(lagrange_taps(min(max(delay - base, 0.0), 3.0)))
+    return Alignment(top - current, shifts[0], shifts[1], top, taps[0], taps[1])
 
 
 NO_ALIGNMENT = Alignment(0, 0, 0, 0)

@@ -70,6 +70,10 @@ class DriveConfig(_Strict):
     omega_cc: float = Field(gt=0, description="true current-loop bandwidth [rad/s]; inf: none")
     omega_extra: float = Field(gt=0, description="hidden extra current lag [rad/s]; inf: none")
     current_noise_std: float = Field(default=0.0, ge=0, description="torque ripple as current [A]")
+    extra_order: Literal[1, 2] = Field(
+        default=1, description="order of the extra lag: ω/(s+ω) or ω²/(s²+2ζωs+ω²)"
+    )
+    extra_damping: float = Field(default=1.0, gt=0, description="ζ of a second-order extra lag")
 
 
 class EncoderConfig(_Strict):
@@ -98,7 +102,11 @@ class TimingConfig(_Strict):
 
 
 class ControllerConfig(_Strict):
-    """Full-closed position P – velocity PI controller with a DOB and a band-stop filter."""
+    """Full-closed position P – velocity PI controller with a DOB, band-stop and notch filters.
+
+    The filters act on the current command; both are switched off during a sweep unless
+    ``[sweep] bsf`` is true.
+    """
 
     position_gain: float = Field(ge=0, description="[1/s] on the linear encoder")
     velocity_gain: float = Field(gt=0, description="[A per rad/s] on the motor encoder")
@@ -108,6 +116,9 @@ class ControllerConfig(_Strict):
     bsf_low: float = Field(default=0.0, ge=0, description="band-stop lower edge [Hz]; 0: none")
     bsf_high: float = Field(default=0.0, ge=0, description="band-stop upper edge [Hz]")
     bsf_order: int = Field(default=2, ge=1)
+    notch_frequency: float = Field(default=0.0, ge=0, description="notch centre [Hz]; 0: none")
+    notch_quality: float = Field(default=2.0, gt=0, description="notch Q (centre / -3 dB width)")
+    notch_depth: float = Field(default=0.0, ge=0, lt=1, description="gain at the centre; 0: zero")
 
 
 class FrictionConfig(_Strict):

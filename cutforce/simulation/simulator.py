@@ -18,10 +18,12 @@ from typing import Literal
 import numpy as np
 import scipy.signal
 
+from cutforce.models.current import lag_state_space
 from cutforce.models.statespace import StateSpace
 from cutforce.simulation import engine
 from cutforce.simulation.config import DriveConfig, PlantConfig, StageConfig, load_preset
 from cutforce.simulation.milling import MillingConditions, tabulate
+from cutforce.simulation.servo import current_filter_sos
 from cutforce.trace import Trace, TraceMeta
 
 Scenario = Literal["sweep", "idle", "cut", "sine-load"]
@@ -32,29 +34,28 @@ _CHUNK_STEPS = 200_000
 def plant_state_space(config: StageConfig | _PlantOnly) -> StateSpace:
     """Continuous plant with the current loop: inputs ``[i_cmd, f_0 .. f_{N-1}]``.
 
-    The state is the chain state followed by the states of the current-loop lags
-    ω_cc/(s+ω_cc) and ω_extra/(s+ω_extra) that are finite; the motor torque is K_t times the
-    lagged current. Outputs are ``[θ_m, x_t]``.
+    The state is the chain state followed by the states of the true current response
+    (:func:`~cutforce.models.current.lag_state_space` of the drive: ω_cc, then the extra lag
+    of its order); the motor torque is K_t times the actual current.
+    Outputs are ``[θ_m, x_t]``.
     """
     chain = config.plant.chain()
     mech = chain.state_space_all_inputs()
     n_mech, n_el = mech.B.shape
-    lags = [w for w in (config.drive.omega_cc, config.drive.omega_extra) if math.isfinite(w)]
-    n = n_mech + len(lags)
+    drive = config.drive
+    a_l, b_l, c_l = lag_state_space(
+        drive.omega_cc, drive.omega_extra, drive.extra_order, drive.extra_damping
+    )
+    n = n_mech + a_l.shape[0]
     a = np.zeros((n, n))
     b = np.zeros((n, n_el + 1))
     a[:n_mech, :n_mech] = mech.A
     b[:n_mech, 1:] = mech.B
     kt = config.drive.torque_constant
-    if lags:
-        for i, w in enumerate(lags):
-            row = n_mech + i
-            a[row, row] = -w
-            if i == 0:
-                b[row, 0] = w
-            else:
-                a[row, row - 1] = w
-        a[:n_mech, n - 1] = kt * mech.B[:, 0]
+    if a_l.shape[0]:
+        a[n_mech:, n_mech:] = a_l
+        b[n_mech:, 0] = b_l[:, 0]
+        a[:n_mech, n_mech:] = kt * np.outer(mech.B[:, 0], c_l[0])
     else:
         b[:n_mech, 0] = kt * mech.B[:, 0]
     c = np.zeros((2, n))
@@ -75,14 +76,6 @@ def _discrete_plant(plant_key: str, drive_key: str, plant_step: float) -> tuple:
     )
     disc = plant_state_space(cfg).discretize(plant_step)
     return disc.A, disc.B
-
-
-@functools.lru_cache(maxsize=8)
-def _band_stop(order: int, low: float, high: float, fs: float) -> np.ndarray:
-    """Butterworth band-stop of the current command as SOS (cached; read-only)."""
-    sos = scipy.signal.butter(order, [low, high], "bandstop", output="sos", fs=fs)
-    sos.setflags(write=False)
-    return sos
 
 
 @dataclass(frozen=True)
@@ -297,7 +290,7 @@ def simulate(
     rng = np.random.default_rng(np.random.SeedSequence([seed, run]))
 
     cutting = scenario == "cut"
-    bsf_on = cfg.controller.bsf_low > 0 and not (scenario == "sweep" and not cfg.sweep.bsf)
+    filters_on = not (scenario == "sweep" and not cfg.sweep.bsf)
     extra: dict = {}
     if scenario in ("idle", "cut"):
         if spindle_speed is None or not spindle_speed > 0:
@@ -354,10 +347,7 @@ def simulate(
             cfg.drive.current_limit,
         ]
     )
-    if bsf_on:
-        sos = _band_stop(ctrl.bsf_order, ctrl.bsf_low, ctrl.bsf_high, 1.0 / tc)
-    else:
-        sos = np.array([[1.0, 0.0, 0.0, 1.0, 0.0, 0.0]])
+    sos = current_filter_sos(ctrl, tc, active=filters_on)
     sos_z = np.zeros((sos.shape[0], 2))
 
     milling = _milling(cfg)
