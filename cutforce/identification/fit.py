@@ -65,6 +65,9 @@ _TIME_SCALE = 1e-3
 _ZETA_SCALE = 0.01
 _STEP3 = ("motor_damping", "table_damping", "lag_time_constant",
               "motor_dead_time", "table_dead_time")
+#: Range and start of ζ of a second-order extra current lag.
+_LAG_DAMPING_RANGE = (0.3, 3.0)
+_LAG_DAMPING_START = 0.8
 
 
 @dataclass
@@ -108,9 +111,12 @@ class _Problem:
         return self.weights() * np.concatenate([et.real, et.imag, em.real, em.imag])
 
     def solve(
-        self, p0: np.ndarray, free: np.ndarray
+        self, p0: np.ndarray, free: np.ndarray, max_nfev: int | None = None
     ) -> tuple[np.ndarray, scipy.optimize.OptimizeResult]:
-        """Least squares over the ``free`` parameters from ``p0``; returns (p, result)."""
+        """Least squares over the ``free`` parameters from ``p0``; returns (p, result).
+
+        ``max_nfev`` caps the model evaluations (default 100 per free parameter and one).
+        """
         x_all = self.to_internal(p0)
         lo, hi = self.lower[free], self.upper[free]
         x0 = np.clip(x_all[free], lo, hi)
@@ -122,7 +128,8 @@ class _Problem:
 
         res = scipy.optimize.least_squares(
             fun, x0, bounds=(lo, hi), method="trf", x_scale=1.0,
-            ftol=1e-12, xtol=1e-12, gtol=1e-12, max_nfev=100 * (1 + int(free.sum())),
+            ftol=1e-12, xtol=1e-12, gtol=1e-12,
+            max_nfev=100 * (1 + int(free.sum())) if max_nfev is None else max_nfev,
         )
         x = x_all.copy()
         # TRF keeps iterates strictly inside the bounds; a parameter the solver reports on
@@ -190,6 +197,9 @@ def _problem(frf: FRF, machine: Machine, spec: ModelSpec, p0: np.ndarray,
     upper[spec.index("lag_time_constant")] = MAX_LAG_TIME_CONSTANT / _TIME_SCALE
     upper[spec.index("motor_dead_time")] = MAX_DEAD_TIME / _TIME_SCALE
     upper[spec.index("table_dead_time")] = MAX_DEAD_TIME / _TIME_SCALE
+    if spec.lag_order == 2:  # ζ of a second-order extra lag, on its own scale
+        lower[spec.index("lag_damping")] = _LAG_DAMPING_RANGE[0]
+        upper[spec.index("lag_damping")] = _LAG_DAMPING_RANGE[1]
     return _Problem(
         spec, f, frf.table[band], frf.motor[band],
         _weights(frf.table_coherence[band], f, weighting),
@@ -223,6 +233,8 @@ def _mechanics_start(spec: ModelSpec, features: Features, machine: Machine) -> n
         inertias, stiffnesses = chain_from_frequencies(res, anti, lead, share * total)
         p[0], p[1:n] = inertias[0] / r2, inertias[1:]
         p[n : 2 * n - 1] = stiffnesses
+    if spec.lag_order == 2:
+        p[spec.index("lag_damping")] = _LAG_DAMPING_START
     start = spec.n_mechanics
     k0 = features.n_modelled
     for k, f_t in enumerate(features.extra_table_zeros()):
@@ -258,6 +270,7 @@ def fit_frf(
     n_masses: int | None = None,
     table_index: int = 1,
     frequency_weighting: str = "log",
+    lag_order: int = 1,
 ) -> FitResult:
     """Fit the dual-inertia (or N-mass chain) model with lags to measured FRFs.
 
@@ -277,6 +290,8 @@ def fit_frf(
         Chain element the linear encoder reads (default 1, the element after the motor).
     frequency_weighting : {"uniform", "log"}
         Weight per Welch bin or per log-frequency (module docstring).
+    lag_order : {1, 2}
+        Order of the extra current lag (:mod:`.model`).
 
     Returns
     -------
@@ -306,9 +321,27 @@ def fit_frf(
 
     features = find_features(frf, machine.omega_cc, n_pairs=n_masses - 1)
     if model == "dual":
-        spec = dual_spec(features.n_extra)
+        spec = dual_spec(features.n_extra, lag_order)
     else:
-        spec = chain_spec(n_masses, table_index, features.n_extra)
+        spec = chain_spec(n_masses, table_index, features.n_extra, lag_order)
+    problem, p = start_fit(frf, machine, spec, features, frequency_weighting)
+    # step 4: everything
+    p, res = problem.solve(p, np.ones(spec.size, dtype=bool))
+    return build_result(problem, p, res, features, frf, machine)
+
+
+def start_fit(
+    frf: FRF,
+    machine: Machine,
+    spec: ModelSpec,
+    features: Features,
+    frequency_weighting: str = "log",
+    max_nfev: int | None = None,
+) -> tuple[_Problem, np.ndarray]:
+    """Run steps 1–3 of the fit (module docstring): return the problem and the start vector.
+
+    ``max_nfev`` caps the evaluations of step 3 (default: see :meth:`_Problem.solve`).
+    """
     p0 = _mechanics_start(spec, features, machine)
     problem = _problem(frf, machine, spec, p0, frequency_weighting)
     # step 2: damping ratio on the magnitude (independent of the dead times)
@@ -321,10 +354,10 @@ def fit_frf(
     p = _lag_start(problem, p, features)
     lag_free = np.zeros(spec.size, dtype=bool)
     lag_free[[spec.index(name) for name in _STEP3]] = True
-    p, _ = problem.solve(p, lag_free)
-    # step 4: everything
-    p, res = problem.solve(p, np.ones(spec.size, dtype=bool))
-    return build_result(problem, p, res, features, frf, machine)
+    if spec.lag_order == 2:
+        lag_free[spec.index("lag_damping")] = True
+    p, _ = problem.solve(p, lag_free, max_nfev)
+    return problem, p
 
 
 def identify(

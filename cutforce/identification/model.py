@@ -27,6 +27,11 @@ Higher modes
     describes the lowest modes as they are, instead of being bent to mimic the others;
     the factors are not used by the observers.
 
+Extra current lag
+    First order (``lag_order`` 1, the paper's Eq. 8): ``ω_comp/(s + ω_comp)`` with
+    ``τ = 1/ω_comp``. Second order (``lag_order`` 2): ``ω²/(s² + 2ζωs + ω²)`` with
+    ``τ = 1/ω`` and one more parameter ``lag_damping`` ζ, placed before τ.
+
 Masses, stiffnesses and mode frequencies are fitted on a log scale; dampers, damping
 ratios, τ and dead times on a linear scale with lower bound 0. ``τ = 0`` means no extra
 current lag (ω_comp = ∞).
@@ -72,6 +77,8 @@ class ModelSpec:
         Parameter names, in vector order.
     log : ndarray of bool
         Which parameters are fitted on a log scale.
+    lag_order : {1, 2}
+        Order of the extra current lag (module docstring).
     """
 
     kind: str
@@ -80,6 +87,7 @@ class ModelSpec:
     n_extra: int
     names: tuple[str, ...]
     log: np.ndarray
+    lag_order: int = 1
 
     @property
     def n_mechanics(self) -> int:
@@ -122,6 +130,18 @@ class ModelSpec:
     def lags(self, p: np.ndarray) -> tuple[float, float, float]:
         """Return (τ [s], T_a [s], T_b [s])."""
         return float(p[-3]), float(p[-2]), float(p[-1])
+
+    def lag_damping(self, p: np.ndarray) -> float:
+        """ζ of a second-order extra lag (1.0 for the first-order model)."""
+        return float(p[-4]) if self.lag_order == 2 else 1.0
+
+    def label(self) -> str:
+        """Short description: ``"dual"``, ``"chain 4 (table 2)"``, ``+2 factors``, lag order."""
+        text = "dual" if self.kind == "dual" else (
+            f"chain {self.n_masses} (table {self.table_index})")
+        if self.n_extra:
+            text += f" + {self.n_extra} factor{'s' if self.n_extra > 1 else ''}"
+        return text + (", 2nd-order lag" if self.lag_order == 2 else "")
 
     def mechanical_response(
         self, p: np.ndarray, frequency: np.ndarray
@@ -178,9 +198,9 @@ class ModelSpec:
             table = table * _quadratic(s, f_t, z_t) / pole
         tau, t_a, t_b = self.lags(p)
         omega_comp = 1.0 / tau if tau > 0 else math.inf
-        common = current_response(frequency, omega_cc, omega_comp) * logging_response(
-            frequency, sample_period
-        )
+        common = current_response(
+            frequency, omega_cc, omega_comp, self.lag_order, self.lag_damping(p)
+        ) * logging_response(frequency, sample_period)
         return (
             table * common * dead_time_response(frequency, t_b),
             motor * common * dead_time_response(frequency, t_a),
@@ -213,6 +233,12 @@ def _quadratic(s: np.ndarray, frequency: float, zeta: float) -> np.ndarray:
 
 
 _LAGS = ("lag_time_constant", "motor_dead_time", "table_dead_time")
+
+
+def _lag_names(lag_order: int) -> tuple[str, ...]:
+    if lag_order not in (1, 2):
+        raise ValueError(f"lag_order must be 1 or 2, got {lag_order!r}")
+    return ("lag_damping", *_LAGS) if lag_order == 2 else _LAGS
 _EXTRA = ("resonance", "motor_zero", "table_zero",
           "resonance_damping", "motor_zero_damping", "table_zero_damping")
 
@@ -226,17 +252,21 @@ def _extra_log(n_extra: int) -> list[bool]:
     return [True, True, True, False, False, False] * n_extra
 
 
-def dual_spec(n_extra: int = 0) -> ModelSpec:
+def dual_spec(n_extra: int = 0, lag_order: int = 1) -> ModelSpec:
     """Parameter layout of the dual-inertia model with ``n_extra`` higher-mode factors."""
+    lags = _lag_names(lag_order)
     names = (
         "motor_mass", "table_mass", "stiffness", "spring_damping", "motor_damping",
-        "table_damping", *_extra_names(2, n_extra), *_LAGS,
+        "table_damping", *_extra_names(2, n_extra), *lags,
     )
-    log = np.array([True, True, True, False, False, False] + _extra_log(n_extra) + [False] * 3)
-    return ModelSpec("dual", 2, 1, n_extra, names, log)
+    log = np.array([True, True, True, False, False, False] + _extra_log(n_extra)
+                   + [False] * len(lags))
+    return ModelSpec("dual", 2, 1, n_extra, names, log, lag_order)
 
 
-def chain_spec(n_masses: int, table_index: int = 1, n_extra: int = 0) -> ModelSpec:
+def chain_spec(
+    n_masses: int, table_index: int = 1, n_extra: int = 0, lag_order: int = 1
+) -> ModelSpec:
     """Parameter layout of an N-mass chain (``n_masses`` ≥ 2) with higher-mode factors."""
     if n_masses < 2:
         raise ValueError(f"a chain needs at least 2 masses, got {n_masses}")
@@ -251,7 +281,8 @@ def chain_spec(n_masses: int, table_index: int = 1, n_extra: int = 0) -> ModelSp
         "motor_damping",
         "table_damping",
         *_extra_names(n, n_extra),
-        *_LAGS,
+        *_lag_names(lag_order),
     )
-    log = np.array([True] * (2 * n - 1) + [False] * (n + 1) + _extra_log(n_extra) + [False] * 3)
-    return ModelSpec("chain", n, table_index, n_extra, names, log)
+    log = np.array([True] * (2 * n - 1) + [False] * (n + 1) + _extra_log(n_extra)
+                   + [False] * len(_lag_names(lag_order)))
+    return ModelSpec("chain", n, table_index, n_extra, names, log, lag_order)

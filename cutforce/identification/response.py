@@ -63,7 +63,13 @@ def logging_response(frequency: np.ndarray, sample_period: float) -> np.ndarray:
     return np.sinc(f * t) ** 3 * np.exp(-1.5j * 2.0 * math.pi * f * t)
 
 
-def current_response(frequency: np.ndarray, omega_cc: float, omega_comp: float) -> np.ndarray:
+def current_response(
+    frequency: np.ndarray,
+    omega_cc: float,
+    omega_comp: float,
+    comp_order: int = 1,
+    comp_damping: float = 1.0,
+) -> np.ndarray:
     """Return the current response H(jω) = ωcc/(jω+ωcc) · ωcomp/(jω+ωcomp), Eq. (8).
 
     Parameters
@@ -72,6 +78,9 @@ def current_response(frequency: np.ndarray, omega_cc: float, omega_comp: float) 
         [Hz].
     omega_cc, omega_comp : float
         [rad/s]; ``inf`` leaves the factor out.
+    comp_order, comp_damping
+        With ``comp_order`` 2 the extra lag is ωcomp²/(s² + 2ζ ωcomp s + ωcomp²), ζ =
+        ``comp_damping``.
 
     Returns
     -------
@@ -79,8 +88,13 @@ def current_response(frequency: np.ndarray, omega_cc: float, omega_comp: float) 
     """
     s = 2j * math.pi * np.asarray(frequency, dtype=float)
     out = np.ones_like(s)
-    for w in (omega_cc, omega_comp):
-        if math.isfinite(w):
+    if math.isfinite(omega_cc):
+        out = out * (omega_cc / (s + omega_cc))
+    if math.isfinite(omega_comp):
+        w = omega_comp
+        if comp_order == 2:
+            out = out * (w * w / (s * s + 2.0 * comp_damping * w * s + w * w))
+        else:
             out = out * (w / (s + w))
     return out
 

@@ -43,6 +43,7 @@ UNITS: dict[str, str] = {
     "motor_damping": "N·m·s/rad",
     "table_damping": "N·s/m",
     "omega_comp": "rad/s",
+    "comp_damping": "",
     "motor_dead_time": "s",
     "table_dead_time": "s",
     "mass": "kg",
@@ -124,6 +125,9 @@ class FitResult:
         Fitted parameters in table-equivalent units, in the order of ``spec.names``.
     spec : ModelSpec
         Parameter layout.
+    covariance : ndarray or None
+        Covariance of ``vector`` (statistical, from the Jacobian; NaN rows and columns for
+        parameters on a bound), shape (n, n).
     """
 
     model: str
@@ -146,6 +150,7 @@ class FitResult:
     nfev: int = 0
     vector: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
     spec: ModelSpec | None = field(default=None, repr=False)
+    covariance: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def rigid_mass(self) -> float:
@@ -186,25 +191,32 @@ class FitResult:
     def to_stage(self, source: str = "") -> StageParameters:
         """Stage parameters for the observers.
 
-        The chain's translational masses are lumped into ``table_mass`` (they move with
-        the table below the first mode, so the rigid mass stays right) and its first spring
-        is ``stiffness``; the chain itself rides along as ``chain``.
+        A chain is lumped into the two inertias of Eq. (7) at its softest spring between
+        motor and table (:meth:`~cutforce.models.MultiMassChain.dual_inertia_split`): the
+        masses before it into ``motor_inertia``, the rest into ``table_mass`` (so the rigid
+        mass stays right); that spring is ``stiffness``; the chain itself rides along as
+        ``chain``.
         """
         par = self.parameters
-        table_mass = par["table_mass"] if self.model == "dual" else sum(
-            par[f"mass_{i}"] for i in range(1, self.n_masses)
-        )
-        stiffness = par["stiffness"] if self.model == "dual" else par["stiffness_1"]
+        motor_inertia = par["motor_inertia"]
+        if self.model == "dual":
+            table_mass, stiffness = par["table_mass"], par["stiffness"]
+        else:
+            chain = self.to_chain()
+            motor_inertia, table_mass, cut = chain.dual_inertia_split()
+            stiffness = par[f"stiffness_{cut + 1}"]
         return StageParameters(
             torque_constant=self.machine.torque_constant,
             screw_lead=self.machine.screw_lead,
-            motor_inertia=par["motor_inertia"],
+            motor_inertia=motor_inertia,
             table_mass=table_mass,
             stiffness=stiffness,
             motor_damping=par["motor_damping"],
             table_damping=par["table_damping"],
             omega_cc=self.machine.omega_cc,
             omega_comp=par["omega_comp"],
+            comp_order=self.spec.lag_order if self.spec is not None else 1,
+            comp_damping=par.get("comp_damping", 1.0),
             current_dead_time=0.0,
             motor_dead_time=par["motor_dead_time"],
             table_dead_time=par["table_dead_time"],
@@ -227,6 +239,8 @@ def _physical(spec: ModelSpec, p: np.ndarray, sigma: np.ndarray, r2: float) -> t
         elif name == "lag_time_constant":
             values["omega_comp"] = 1.0 / v if v > 0 else math.inf
             errors["omega_comp"] = s / v**2 if v > 0 else math.nan
+        elif name == "lag_damping":
+            values["comp_damping"], errors["comp_damping"] = v, s
         else:
             values[name], errors[name] = v, s
     return values, errors
@@ -301,6 +315,8 @@ def build_result(
     sigma_x = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     # internal → physical: log parameters p·σ, linear ones scale·σ
     sigma_p = np.where(spec.log, p * sigma_x, problem.scale * sigma_x)
+    to_p = np.where(spec.log, p, problem.scale)  # d p / d x per parameter
+    cov_p = cov * np.outer(to_p, to_p)
     r2 = machine.R**2
     values, errors = _physical(spec, p, sigma_p, r2)
 
@@ -343,4 +359,5 @@ def build_result(
         nfev=int(res.nfev),
         vector=p.copy(),
         spec=spec,
+        covariance=cov_p,
     )

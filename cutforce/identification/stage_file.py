@@ -24,6 +24,8 @@ parameter ended on a bound)::
 
     [lag]            # phase-lag compensation settings (paper Fig. 9)
     omega_comp = 5891.0                     # rad/s
+    comp_order = 1                          # optional (default 1): order of the extra lag
+    comp_damping = 1.0                      # optional: ζ of a second-order extra lag
     current_dead_time = 0.0                 # s
     motor_dead_time = 0.00069               # s
     table_dead_time = 0.00027               # s
@@ -66,7 +68,8 @@ FORMAT = "cutforce-stage"
 VERSION = 1
 
 _STAGE_KEYS = ("motor_inertia", "table_mass", "stiffness", "motor_damping", "table_damping")
-_LAG_KEYS = ("omega_comp", "current_dead_time", "motor_dead_time", "table_dead_time")
+_LAG_KEYS = ("omega_comp", "comp_order", "comp_damping", "current_dead_time", "motor_dead_time",
+             "table_dead_time")
 _UNIT_COMMENTS = {
     "torque_constant": "N·m/A",
     "screw_lead": "m/rev",
@@ -80,6 +83,8 @@ _UNIT_COMMENTS = {
     "motor_damping": "N·m·s/rad",
     "table_damping": "N·s/m",
     "omega_comp": "rad/s",
+    "comp_order": "1: ω/(s+ω), 2: ω²/(s²+2ζωs+ω²)",
+    "comp_damping": "ζ of a second-order extra lag",
     "current_dead_time": "s",
     "motor_dead_time": "s",
     "table_dead_time": "s",
@@ -109,6 +114,8 @@ class _Stage(_Strict):
 
 class _Lag(_Strict):
     omega_comp: float = Field(default=math.inf, gt=0)
+    comp_order: int = Field(default=1, ge=1, le=2)
+    comp_damping: float = Field(default=1.0, gt=0, allow_inf_nan=False)
     current_dead_time: float = Field(default=0.0, ge=0, allow_inf_nan=False)
     motor_dead_time: float = Field(default=0.0, ge=0, allow_inf_nan=False)
     table_dead_time: float = Field(default=0.0, ge=0, allow_inf_nan=False)
@@ -249,7 +256,7 @@ def _document(result: FitResult, source: str, extra: dict[str, Any]) -> str:
     lines += _table(
         "uncertainty",
         {k: float(unc.get(k, 0.0 if k == "current_dead_time" else math.nan))
-         for k in _STAGE_KEYS + _LAG_KEYS},
+         for k in _STAGE_KEYS + _LAG_KEYS if k != "comp_order"},
         "one standard deviation; nan: on a bound",
     )
     lines += _table("identification", ident)

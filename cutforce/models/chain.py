@@ -213,10 +213,12 @@ class MultiMassChain:
             Index of the spring kept (it joins elements ``cut`` and ``cut + 1``).
         """
         r2 = self.R**2
-        mass = np.array([e.inertia / r2 if e.kind == "rotary" else e.inertia
-                         for e in self.elements])  # table-equivalent [kg]
         cut = int(np.argmin(self.equivalent_stiffnesses()[: self.table_index]))
-        return float(mass[: cut + 1].sum() * r2), float(mass[cut + 1 :].sum()), cut
+        motor = sum(e.inertia if e.kind == "rotary" else e.inertia * r2
+                    for e in self.elements[: cut + 1])
+        table = sum(e.inertia / r2 if e.kind == "rotary" else e.inertia
+                    for e in self.elements[cut + 1 :])
+        return float(motor), float(table), cut
 
     def resonance_frequencies(self) -> np.ndarray:
         """Undamped natural frequencies of the flexible modes [Hz], ascending."""

@@ -186,6 +186,9 @@ class SweepConfig(_Strict):
     duration: float = Field(gt=0, description="[s]")
     velocity_amplitude: float = Field(gt=0, description="[m/s] at the table")
     bsf: bool = Field(default=False, description="band-stop filter active during the sweep")
+    gain_scale: float = Field(
+        default=1.0, gt=0, le=1, description="velocity PI and DOB bandwidth scale in the sweep"
+    )
 
 
 class DynamometerConfig(_Strict):
@@ -237,7 +240,10 @@ def preset_names() -> list[str]:
 
 
 def load_preset(name_or_path: str | Path) -> StageConfig:
-    """Load a preset by name (``"ideal"``, ``"paper2016"``) or from a TOML file.
+    """Load a preset by name (``"ideal"``, ``"paper2016"``, ``"family-<seed>-<index>"``) or file.
+
+    A ``family-…`` name is a member of the seeded stage family
+    (:mod:`cutforce.simulation.family`), generated on the fly from its TOML.
 
     Raises
     ------
@@ -253,11 +259,20 @@ def load_preset(name_or_path: str | Path) -> StageConfig:
         except OSError as exc:
             raise ValueError(f"{label}: cannot read preset ({exc.strerror})") from exc
     else:
+        from cutforce.simulation.family import FAMILY_PATTERN, family_toml  # uses this module
+
         name = str(name_or_path)
-        if name not in preset_names():
-            raise ValueError(f"unknown preset {name!r} (available: {', '.join(preset_names())})")
+        member = FAMILY_PATTERN.fullmatch(name)
         label = f"preset {name}"
-        text = resources.files(PRESET_PACKAGE).joinpath(f"{name}.toml").read_text("utf-8")
+        if member is not None:
+            text = family_toml(int(member.group(1)), int(member.group(2)))
+        elif name in preset_names():
+            text = resources.files(PRESET_PACKAGE).joinpath(f"{name}.toml").read_text("utf-8")
+        else:
+            raise ValueError(
+                f"unknown preset {name!r} (available: {', '.join(preset_names())}, or a"
+                " stage-family member family-<seed>-<index>)"
+            )
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -35,8 +35,11 @@ What a member draws (catalog ranges of ball-screw axes; every value in the TOML)
   20–50 µm per tooth); the spindle speeds put the tooth pass at 0.35, 0.8, 1.0 and 1.4
   times the first resonance (below, near, at, above), with enough flutes to stay at or
   below 24 000 min⁻¹.
-* **sweep** — 10–1000 Hz in 12 s with the velocity amplitude that drives about a third of
-  the current limit above the velocity loop (at most 80 % of it anywhere in the band).
+* **sweep** — 10–1000 Hz in 12 s with the velocity amplitude that drives half the current
+  limit above the velocity loop (at most the limit anywhere in the band, at most 5 mm of
+  travel at 10 Hz); the
+  current filters off and the velocity loop softened where it would ring without them
+  (:func:`~cutforce.simulation.servo.tune_controller`).
 * **nominal** (the data sheet) — catalog K_t, lead, encoder resolutions and ω_cc; rotor +
   coupling + computed screw inertia and table + workpiece mass from drawings, a few per cent
   off; no stiffness, no extra lag, no dead times (nobody measured them yet).
@@ -333,7 +336,12 @@ def _draw(seed: int, index: int) -> tuple[dict, dict]:
 
 
 def _sweep_amplitude(config: StageConfig) -> float:
-    """Velocity amplitude [m/s] for about a third of the current limit above the loop."""
+    """Velocity amplitude [m/s]: half the current limit above the loop, the limit at most.
+
+    Also at most 5 mm of table motion at the sweep's start frequency (rigid body). With a
+    softened velocity loop the command is mostly a current amplitude: the stage moves by
+    what that current accelerates, not by the commanded velocity.
+    """
     from cutforce.simulation.servo import loop_model
 
     model = loop_model(config, sweep=True)
@@ -344,7 +352,10 @@ def _sweep_amplitude(config: StageConfig) -> float:
     gain = np.abs(np.ravel(h))  # current command per velocity command [A per m/s]
     limit = config.drive.current_limit
     top = np.median(gain[f > 0.3 * config.sweep.f_stop])
-    return float(min(limit / 3.0 / top, 0.8 * limit / gain.max(), 0.3))
+    chain = config.plant.chain()
+    thrust = config.drive.torque_constant / chain.R * gain[0]  # [N per m/s] at f_start
+    travel = thrust / chain.rigid_mass() / (2.0 * math.pi * f[0]) ** 2  # [m per m/s]
+    return float(min(limit / 2.0 / top, limit / gain.max(), 5e-3 / travel))
 
 
 @functools.lru_cache(maxsize=64)
@@ -363,12 +374,10 @@ def family_toml(seed: int, index: int) -> str:
     preset, facts = _draw(seed, index)
     config = StageConfig.model_validate(preset)
     f_v = min(100.0, facts["first_resonance"] / 3.0)
-    gains, filters, cut, sweep = tune_controller(
+    gains, sweep_settings, cut, sweep = tune_controller(
         config, dob_inertia=facts["dob_inertia"], max_bandwidth=f_v
     )
-    config = config.model_copy(update={
-        "controller": gains, "sweep": config.sweep.model_copy(update={"bsf": filters})
-    })
+    config = config.model_copy(update={"controller": gains, "sweep": sweep_settings})
     config = config.model_copy(update={"sweep": config.sweep.model_copy(
         update={"velocity_amplitude": _sweep_amplitude(config)})})
     modes = config.plant.chain().resonance_frequencies()
@@ -382,7 +391,9 @@ def family_toml(seed: int, index: int) -> str:
         f" PM {cut.phase_margin_deg:.0f} deg, modulus {cut.modulus_margin:.2f},"
         f" crossover {cut.crossover_frequency:.0f} Hz; sweep GM {sweep.gain_margin_db:.1f} dB,"
         f" PM {sweep.phase_margin_deg:.0f} deg"
-        + (" (current filters on during the sweep)." if filters else "."),
+        + (" (current filters on)" if sweep_settings.bsf else "")
+        + (f" (gains x {sweep_settings.gain_scale:g})" if sweep_settings.gain_scale < 1 else "")
+        + ".",
     )
     return preset_toml(config, header)
 

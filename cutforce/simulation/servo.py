@@ -35,7 +35,7 @@ import numpy as np
 import scipy.linalg
 import scipy.signal
 
-from cutforce.simulation.config import ControllerConfig, StageConfig
+from cutforce.simulation.config import ControllerConfig, StageConfig, SweepConfig
 
 __all__ = [
     "MIN_GAIN_MARGIN_DB",
@@ -46,6 +46,7 @@ __all__ = [
     "current_filter_sos",
     "loop_margins",
     "loop_model",
+    "sweep_controller",
     "tune_controller",
 ]
 
@@ -55,6 +56,9 @@ MIN_PHASE_MARGIN_DEG = 30.0
 MIN_MODULUS_MARGIN = 0.4
 
 _IDENTITY_SOS = np.array([[1.0, 0.0, 0.0, 1.0, 0.0, 0.0]])
+#: Sweep settings tried in turn: current filters off with full, then softer gains; then on.
+_SWEEP_SETTINGS = ((False, 1.0), (False, 0.7), (False, 0.5), (False, 0.35), (False, 0.25),
+                   (False, 0.18), (False, 0.12), (False, 0.08), (True, 1.0))
 
 
 @functools.lru_cache(maxsize=16)
@@ -108,6 +112,24 @@ def current_filter_sos(
     if not parts:
         return _IDENTITY_SOS.copy()
     return parts[0] if len(parts) == 1 else np.vstack(parts)
+
+
+def sweep_controller(config: StageConfig) -> ControllerConfig:
+    """Return the sweep's controller: velocity PI gains and DOB bandwidth × ``gain_scale``.
+
+    Commissioning practice: the FRF is measured with softer velocity-loop gains when the
+    loop would ring at the resonance with the current filters off. A scale of 1 returns
+    the controller itself.
+    """
+    k = config.sweep.gain_scale
+    ctrl = config.controller
+    if k == 1.0:
+        return ctrl
+    return ctrl.model_copy(update={
+        "velocity_gain": k * ctrl.velocity_gain,
+        "velocity_integral_gain": k * ctrl.velocity_integral_gain,
+        "dob_bandwidth": k * ctrl.dob_bandwidth,
+    })
 
 
 @dataclass(frozen=True)
@@ -228,7 +250,7 @@ def loop_model(config: StageConfig, *, sweep: bool = False) -> LoopModel:
     """
     from cutforce.simulation.simulator import plant_state_space  # the simulator's own plant
 
-    ctrl, timing = config.controller, config.timing
+    ctrl, timing = (sweep_controller(config) if sweep else config.controller), config.timing
     h, tc = timing.plant_step, timing.control_period
     d = round(tc / h)
     plant = plant_state_space(config)
@@ -363,7 +385,7 @@ def tune_controller(
     dob_inertia: float,
     max_bandwidth: float = 80.0,
     min_bandwidth: float = 5.0,
-) -> tuple[ControllerConfig, bool, LoopMargins, LoopMargins]:
+) -> tuple[ControllerConfig, SweepConfig, LoopMargins, LoopMargins]:
     """Gains of the stage's P–PI–DOB controller that meet the margins in both configurations.
 
     Parameters
@@ -379,10 +401,10 @@ def tune_controller(
 
     Returns
     -------
-    (ControllerConfig, bool, LoopMargins, LoopMargins)
-        The gains; whether the sweep needs the current filters on (a commissioning engineer
-        keeps them on when the velocity loop alone would ring at the resonance); the margins
-        of the cutting and of the sweep configuration.
+    (ControllerConfig, SweepConfig, LoopMargins, LoopMargins)
+        The gains; the sweep's settings (current filters off, the velocity loop softened
+        as far as needed — to 8 % — so that it does not ring at the resonance, else
+        filters on); the margins of the cutting and of the sweep configuration.
 
     Raises
     ------
@@ -402,13 +424,12 @@ def tune_controller(
         trial = config.model_copy(update={"controller": gains})
         cut = loop_margins(trial)
         if cut.meets():
-            for filters in (False, True):
-                sweep_cfg = trial.model_copy(
-                    update={"sweep": trial.sweep.model_copy(update={"bsf": filters})}
-                )
+            for filters, scale in _SWEEP_SETTINGS:
+                sweep_cfg = trial.model_copy(update={"sweep": trial.sweep.model_copy(
+                    update={"bsf": filters, "gain_scale": scale})})
                 sweep = loop_margins(sweep_cfg, sweep=True)
                 if sweep.meets():
-                    return gains, filters, cut, sweep
+                    return gains, sweep_cfg.sweep, cut, sweep
         f_v *= 0.9
     raise ValueError(
         f"stage {config.name}: no velocity bandwidth in [{min_bandwidth:g}, {max_bandwidth:g}] Hz"

@@ -23,7 +23,7 @@ from cutforce.models.statespace import StateSpace
 from cutforce.simulation import engine
 from cutforce.simulation.config import DriveConfig, PlantConfig, StageConfig, load_preset
 from cutforce.simulation.milling import MillingConditions, tabulate
-from cutforce.simulation.servo import current_filter_sos
+from cutforce.simulation.servo import current_filter_sos, sweep_controller
 from cutforce.trace import Trace, TraceMeta
 
 Scenario = Literal["sweep", "idle", "cut", "sine-load"]
@@ -334,7 +334,7 @@ def simulate(
         table0 = enc.linear_resolution * math.floor(table0 / enc.linear_resolution)
     ring_m = np.full(round(enc.motor_dead_time / h) + 1, theta0)
     ring_t = np.full(round(enc.table_dead_time / h) + 1, table0)
-    ctrl = cfg.controller
+    ctrl = sweep_controller(cfg) if scenario == "sweep" else cfg.controller
     tc = timing.control_period
     gains = np.array(
         [

@@ -1,0 +1,536 @@
+"""Model selection by validation on held-out frequency blocks, and honest uncertainties.
+
+:func:`identify_stage` is what ``cutforce identify`` runs on a stage nobody here designed:
+
+1. **Band.** The FRF over the band the sweep actually excites (where the current spectrum
+   is within :data:`EXCITATION_DB` of its level; the coherence band of :func:`estimate_frf`
+   is kept only as a warning), every bin weighted by its coherence as in :mod:`.fit`.
+2. **Candidates.** Every chain the sweep can support: N = 2 … min(5, max(3, p + 1)) masses
+   for the p antiresonance/resonance pairs that rise at least :data:`STRICT_RISE_DB` (noise
+   and notch ripples make smaller ones), the linear encoder on any element after the motor,
+   the pairs the mechanics does not hold as higher-mode factors, a mode above the band when
+   N − 1 > p; each with a first-order extra current lag, and the two best also with a
+   second-order one.
+3. **Validation.** Each candidate is fitted with every fourth block of
+   :data:`HOLDOUT_BLOCK_BINS` bins held out; its validation error is the coherence- and
+   log-frequency-weighted RMS of the complex log-ratio (model/measured) on the held-out
+   bins. A fit whose table element (the one the linear encoder reads, with the workpiece)
+   weighs less than :data:`MIN_TABLE_SHARE` of the rigid mass is rejected as unphysical.
+   The model with the lowest validation error is chosen and refitted on every bin.
+4. **Uncertainty.** Per lumped quantity the observers use (J_r, M_t, M_t + J_r/R², the
+   extra lag's low-frequency delay τ, T_a, T_b): the statistical σ of the chosen fit
+   (Jacobian, :mod:`.result`), its covariance scaled by the residual's correlation length
+   over frequency (:func:`correlation_length`: a misfit that is smooth over many bins is
+   model error, and carries fewer independent facts than bins), combined with the
+   model-structure spread — the RMS
+   deviation from the chosen value over every plausible candidate whose validation error
+   is within :data:`EQUIVALENT_VALIDATION` of the best (the data cannot tell them apart),
+   including the chosen model fitted without the held-out blocks. τ, T_a and T_b get a
+   full covariance the same way, hence their correlation.
+
+The lumping is :meth:`~cutforce.models.MultiMassChain.dual_inertia_split`: cut at the softest
+spring between motor and table. τ is 1/ω_comp for a first-order lag and 2ζ/ω for a
+second-order one: the delay both add at low frequency (what trades against dead time).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.signal
+
+from cutforce.identification.features import Features, find_features
+from cutforce.identification.fit import start_fit
+from cutforce.identification.frf import DEFAULT_COHERENCE_THRESHOLD, FRF, estimate_frf
+from cutforce.identification.model import ModelSpec, chain_spec, dual_spec
+from cutforce.identification.result import FitResult, build_result
+from cutforce.identification.sweep_friction import SweepFriction, sweep_friction, without_friction
+from cutforce.machine import Machine
+from cutforce.stage import StageParameters
+from cutforce.trace import Trace
+
+__all__ = [
+    "EQUIVALENT_VALIDATION",
+    "LUMPED",
+    "Candidate",
+    "Identification",
+    "correlation_length",
+    "excited_band",
+    "identify_stage",
+    "lumped_values",
+    "select_model",
+]
+
+#: Bins per held-out block and the period of held-out blocks (every fourth: 25 %).
+HOLDOUT_BLOCK_BINS = 6
+HOLDOUT_EVERY = 4
+#: Candidates within this relative margin of the best validation error count as plausible
+#: alternatives for the model-structure uncertainty.
+EQUIVALENT_VALIDATION = 0.25
+#: Least mass of the table element relative to the rigid mass for a plausible fit.
+MIN_TABLE_SHARE = 0.02
+#: Least rise from antiresonance to resonance [dB] of a pair that sets the model order.
+STRICT_RISE_DB = 3.0
+#: Level below the excitation's 95th percentile [dB] where the excited band ends.
+EXCITATION_DB = 45.0
+_GAP_RATIO = 1.6
+MAX_MASSES = 5
+#: Model evaluations allowed per candidate fit (steps 3 and 4 each; the refit twice that).
+CANDIDATE_NFEV = 30
+#: The lumped quantities with uncertainties, in report order.
+LUMPED = ("motor_inertia", "table_mass", "rigid_mass", "lag_time_constant",
+          "motor_dead_time", "table_dead_time")
+_LAG = ("lag_time_constant", "motor_dead_time", "table_dead_time")
+
+
+def lumped_values(spec: ModelSpec, vector: np.ndarray, screw_lead: float) -> dict[str, float]:
+    """Lumped quantities of a fitted vector (module docstring), SI.
+
+    Parameters
+    ----------
+    spec : ModelSpec
+        Layout of ``vector``.
+    vector : ndarray
+        Fitted parameters (table-equivalent units).
+    screw_lead : float
+        [m/rev].
+
+    Returns
+    -------
+    dict of str to float
+        The keys of :data:`LUMPED`.
+    """
+    r2 = (screw_lead / (2.0 * math.pi)) ** 2
+    mech = spec.mechanics(vector)
+    masses, springs = mech["masses"], mech["stiffnesses"]
+    cut = int(np.argmin(springs[: spec.table_index]))  # softest spring before the table
+    motor = float(np.sum(masses[: cut + 1])) * r2
+    table = float(np.sum(masses[cut + 1 :]))
+    tau, t_a, t_b = spec.lags(vector)
+    if spec.lag_order == 2 and tau > 0:
+        tau = 2.0 * spec.lag_damping(vector) * tau  # 2ζ/ω with τ = 1/ω
+    return {
+        "motor_inertia": motor,
+        "table_mass": table,
+        "rigid_mass": motor / r2 + table,
+        "lag_time_constant": float(tau),
+        "motor_dead_time": float(t_a),
+        "table_dead_time": float(t_b),
+    }
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One model structure tried, fitted without the held-out blocks.
+
+    Parameters
+    ----------
+    label : str
+        ``spec.label()``.
+    spec : ModelSpec
+        The layout.
+    validation_error, training_error : float
+        Weighted RMS log-ratio residual on the held-out and on the fitted bins (NaN if
+        the fit failed).
+    plausible : bool
+        Whether the fit succeeded and is physical (module docstring).
+    lumped : dict of str to float
+        :func:`lumped_values` of the fit.
+    note : str
+        Why it is implausible, or the fit's error.
+    fit : FitResult or None
+        The fit on the training bins.
+    """
+
+    label: str
+    spec: ModelSpec
+    validation_error: float
+    training_error: float
+    plausible: bool
+    lumped: dict[str, float]
+    note: str = ""
+    fit: FitResult | None = field(default=None, repr=False, compare=False)
+    features: Features | None = field(default=None, repr=False, compare=False)
+
+
+@dataclass(frozen=True)
+class Identification:
+    """The chosen model, the candidates it was chosen from, and total uncertainties.
+
+    Parameters
+    ----------
+    fit : FitResult
+        The chosen model fitted on every bin.
+    candidates : tuple of Candidate
+        Every structure tried, in the order tried.
+    chosen : int
+        Index of the chosen one in ``candidates``.
+    reason : str
+        Why it was chosen.
+    lumped : dict of str to float
+        :func:`lumped_values` of ``fit``.
+    statistical, structural, uncertainties : dict of str to float
+        One standard deviation of each lumped quantity: from the fit's Jacobian, from the
+        spread over equivalent models, and both combined (root sum of squares).
+    lag_covariance : ndarray, shape (3, 3)
+        Total covariance of (τ, T_a, T_b) [s²].
+    equivalent : tuple of int
+        Candidates within :data:`EQUIVALENT_VALIDATION` of the best.
+    frf : FRF
+        The FRF over the excited band (``frf.band``).
+    coherent_band : tuple of float
+        The band where both coherences reach the threshold (:func:`~.frf.usable_band`).
+    friction : SweepFriction or None
+        The sweep's friction taken out before the final fit (None: not compensated).
+    """
+
+    fit: FitResult
+    candidates: tuple[Candidate, ...]
+    chosen: int
+    reason: str
+    lumped: dict[str, float]
+    statistical: dict[str, float]
+    structural: dict[str, float]
+    uncertainties: dict[str, float]
+    lag_covariance: np.ndarray
+    equivalent: tuple[int, ...]
+    frf: FRF = field(repr=False)
+    coherent_band: tuple[float, float] = (0.0, 0.0)
+    friction: SweepFriction | None = field(default=None, repr=False)
+
+    def correlation(self, a: str, b: str) -> float:
+        """Correlation of two of τ (``lag_time_constant``), T_a, T_b (NaN if undefined)."""
+        i, j = _LAG.index(a), _LAG.index(b)
+        c = self.lag_covariance
+        den = math.sqrt(c[i, i] * c[j, j])
+        return float(c[i, j] / den) if den > 0 else math.nan
+
+    def to_stage(self, source: str = "") -> StageParameters:
+        """Stage parameters of the chosen model (:meth:`FitResult.to_stage`)."""
+        return self.fit.to_stage(source or f"identified from a sweep ({self.fit.spec.label()})")
+
+
+def _excitation(trace: Trace, frf: FRF) -> np.ndarray:
+    """PSD of the current command on the FRF's frequency grid (same segments)."""
+    _, psd = scipy.signal.welch(trace.current - np.mean(trace.current),
+                                fs=1.0 / trace.sample_period, nperseg=frf.segment_length)
+    return psd[1 : 1 + frf.frequency.size]
+
+
+def excited_band(trace: Trace, frf: FRF) -> tuple[float, float]:
+    """Return the band the sweep excites [Hz].
+
+    The widest run (on a log-frequency scale) of bins where the current command's PSD is
+    within :data:`EXCITATION_DB` of its 95th percentile: a swept sine's spectrum falls by
+    far more than that outside its range. Runs closer than a factor 1.6 in frequency
+    count as one (a notch filter in the current path inside the sweep). The upper end is
+    capped like the FRF's usable band (a tenth of the sample rate).
+    """
+    f = frf.frequency
+    cap = f <= 0.1 / frf.sample_period
+    psd = _excitation(trace, frf)
+    level = np.percentile(psd[cap], 95)
+    good = cap & (psd >= level * 10.0 ** (-EXCITATION_DB / 10.0))
+    edges = np.flatnonzero(np.diff(np.r_[0, good.astype(np.int8), 0]))
+    runs: list[list[int]] = []
+    for lo, hi in zip(edges[::2], edges[1::2] - 1, strict=True):
+        if runs and f[lo] / f[runs[-1][1]] < _GAP_RATIO:  # a notch inside the sweep
+            runs[-1][1] = hi
+        else:
+            runs.append([lo, hi])
+    if not runs:
+        return frf.band
+    lo, hi = max(runs, key=lambda r: math.log(f[r[1]] / f[r[0]]) if r[1] > r[0] else -1.0)
+    if hi - lo < 16:
+        return frf.band
+    return float(f[lo]), float(f[hi])
+
+
+def _holdout(frf: FRF) -> np.ndarray:
+    """Mask of the held-out bins: every HOLDOUT_EVERY-th block of HOLDOUT_BLOCK_BINS bins."""
+    k = np.arange(frf.frequency.size)
+    return (k // HOLDOUT_BLOCK_BINS) % HOLDOUT_EVERY == HOLDOUT_EVERY // 2
+
+
+def _without(frf: FRF, mask: np.ndarray) -> FRF:
+    """Return the FRF with the bins in ``mask`` carrying no weight (coherence 0)."""
+    return dataclasses.replace(
+        frf,
+        table_coherence=np.where(mask, 0.0, frf.table_coherence),
+        motor_coherence=np.where(mask, 0.0, frf.motor_coherence),
+    )
+
+
+def _weighted_error(spec: ModelSpec, vector: np.ndarray, frf: FRF, mask: np.ndarray,
+                    omega_cc: float) -> float:
+    """Weighted RMS complex log-ratio (model/measured) over ``mask`` in the band."""
+    from cutforce.identification.fit import _weights  # the fit's own weighting
+
+    sel = frf.in_band & mask
+    f = frf.frequency[sel]
+    mt, mm = spec.measured_response(vector, f, frf.sample_period, omega_cc)
+    wt = _weights(frf.table_coherence[sel], f, "log")
+    wm = _weights(frf.motor_coherence[sel], f, "log")
+    et = np.abs(np.log(mt / frf.table[sel])) ** 2
+    em = np.abs(np.log(mm / frf.motor[sel])) ** 2
+    total = float(np.sum(wt**2) + np.sum(wm**2))
+    return math.sqrt(float(np.sum(wt**2 * et) + np.sum(wm**2 * em)) / total)
+
+
+def _candidate_features(features: Features, n_masses: int, f_top: float) -> Features:
+    """Features holding the strict pairs, plus modes above the band for spare masses."""
+    keep = features.rises >= STRICT_RISE_DB
+    anti, res = features.antiresonances[keep], features.resonances[keep]
+    rises = features.rises[keep]
+    for k in range(n_masses - 1 - anti.size):  # a mode above the band per spare mass
+        anti = np.r_[anti, f_top * (1.15 + 0.3 * k)]
+        res = np.r_[res, f_top * (1.3 + 0.3 * k)]
+        rises = np.r_[rises, 0.0]
+    return Features(features.rigid_mass, anti, res, rises, n_masses - 1, features.table_dips)
+
+
+def _structures(n_pairs: int) -> list[tuple[int, int]]:
+    """(masses, table index) of the candidates for ``n_pairs`` strict pairs."""
+    out = [(2, 1)]
+    for n in range(3, min(MAX_MASSES, max(3, n_pairs + 1)) + 1):
+        out += [(n, ti) for ti in range(1, n)]
+    return out
+
+
+def _plausibility(spec: ModelSpec, vector: np.ndarray) -> str:
+    """Empty if the fit is physical, else the reason."""
+    masses = spec.mechanics(vector)["masses"]
+    share = float(masses[spec.table_index] / np.sum(masses))
+    if share < MIN_TABLE_SHARE:
+        return f"table element holds {100 * share:.2g} % of the rigid mass"
+    return ""
+
+
+def _try(frf: FRF, machine: Machine, spec: ModelSpec, features: Features,
+         hold: np.ndarray, lead: float) -> Candidate:
+    train = _without(frf, hold)
+    try:
+        problem, p = start_fit(train, machine, spec, features, max_nfev=CANDIDATE_NFEV)
+        p, res = problem.solve(p, np.ones(spec.size, dtype=bool), CANDIDATE_NFEV)
+        fit = build_result(problem, p, res, features, train, machine)
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        nan = dict.fromkeys(LUMPED, math.nan)
+        return Candidate(spec.label(), spec, math.nan, math.nan, False, nan, str(exc))
+    lumped = lumped_values(spec, p, lead)
+    note = _plausibility(spec, p)
+    if not all(math.isfinite(v) for v in lumped.values()):
+        note = note or "non-finite lumped values"
+    return Candidate(
+        spec.label(), spec,
+        _weighted_error(spec, p, frf, hold, machine.omega_cc),
+        _weighted_error(spec, p, frf, ~hold, machine.omega_cc),
+        not note, lumped, note, fit, features,
+    )
+
+
+def _refit(frf: FRF, machine: Machine, candidate: Candidate) -> FitResult:
+    """Refit the candidate on every bin, started from its training fit."""
+    from cutforce.identification.fit import _problem  # the fit's own problem setup
+
+    assert candidate.fit is not None
+    assert candidate.features is not None
+    p0 = candidate.fit.vector
+    problem = _problem(frf, machine, candidate.spec, p0, "log")
+    p, res = problem.solve(p0, np.ones(candidate.spec.size, dtype=bool), 2 * CANDIDATE_NFEV)
+    return build_result(problem, p, res, candidate.features, frf, machine)
+
+
+def _structural(
+    chosen: dict[str, float], alternatives: list[dict[str, float]]
+) -> tuple[dict[str, float], np.ndarray]:
+    """RMS deviation of the equivalent candidates from the chosen values, and its (τ, T) part.
+
+    Returns
+    -------
+    sigma : dict of str to float
+    lag_covariance : ndarray, shape (3, 3)
+        Mean outer product of the (τ, T_a, T_b) deviations.
+    """
+    dev = np.array([[alt[k] - chosen[k] for k in LUMPED] for alt in alternatives])
+    sigma = {k: float(np.sqrt(np.mean(dev[:, i] ** 2))) for i, k in enumerate(LUMPED)}
+    lag = dev[:, [LUMPED.index(k) for k in _LAG]]
+    return sigma, lag.T @ lag / lag.shape[0]
+
+
+def _spec(n_masses: int, table_index: int, n_extra: int, lag_order: int) -> ModelSpec:
+    if n_masses == 2:
+        return dual_spec(n_extra, lag_order)
+    return chain_spec(n_masses, table_index, n_extra, lag_order)
+
+
+def correlation_length(fit: FitResult) -> float:
+    """Integrated autocorrelation length [bins] of the fit's weighted residual over frequency.
+
+    ``1 + 2 Σ_k ρ_k`` over the lags k up to the first negative autocorrelation, averaged
+    over the four residual series (real and imaginary log-ratio of both responses). The
+    Jacobian covariance assumes independent bins; a residual that stays correlated over
+    many bins (model error, or the Hann window's overlap between neighbours) carries that
+    many times fewer independent facts.
+    """
+    from cutforce.identification.fit import _weights  # the fit's own weighting
+
+    frf = fit.frf
+    sel = frf.in_band
+    f = frf.frequency[sel]
+    mt, mm = fit.response(f)
+    series = []
+    for model, measured, coherence in ((mt, frf.table, frf.table_coherence),
+                                       (mm, frf.motor, frf.motor_coherence)):
+        e = _weights(coherence[sel], f, "log") * np.log(model / measured[sel])
+        series += [e.real, e.imag]
+    lengths = []
+    for x in series:
+        x = x - x.mean()
+        n = x.size
+        spec = np.fft.rfft(x, 2 * n)
+        acf = np.fft.irfft(spec * np.conj(spec))[:n]
+        if acf[0] <= 0:
+            continue
+        rho = acf / acf[0]
+        stop = int(np.argmax(rho < 0)) if np.any(rho < 0) else n
+        lengths.append(1.0 + 2.0 * float(np.sum(rho[1:stop])))
+    return float(np.mean(lengths)) if lengths else 1.0
+
+
+def _statistical(fit: FitResult, lead: float) -> tuple[dict[str, float], np.ndarray]:
+    """σ of the lumped quantities and covariance of (τ, T_a, T_b) from the fit's Jacobian.
+
+    The covariance is scaled by :func:`correlation_length` of the residual.
+    """
+    assert fit.spec is not None
+    cov = np.nan_to_num(fit.covariance if fit.covariance is not None
+                        else np.zeros((fit.vector.size,) * 2)) * correlation_length(fit)
+    grad = np.zeros((len(LUMPED), fit.vector.size))
+    for i in np.flatnonzero(np.diag(cov) > 0):
+        h = 1e-6 * max(abs(fit.vector[i]), math.sqrt(cov[i, i]))
+        up, down = fit.vector.copy(), fit.vector.copy()
+        up[i] += h
+        down[i] -= h
+        vu, vd = lumped_values(fit.spec, up, lead), lumped_values(fit.spec, down, lead)
+        grad[:, i] = [(vu[k] - vd[k]) / (2.0 * h) for k in LUMPED]
+    full = grad @ cov @ grad.T
+    sigma = {k: float(math.sqrt(max(full[i, i], 0.0))) for i, k in enumerate(LUMPED)}
+    lag = [LUMPED.index(k) for k in _LAG]
+    return sigma, full[np.ix_(lag, lag)]
+
+
+def select_model(
+    frf: FRF, machine: Machine, *, coherent_band: tuple[float, float] | None = None
+) -> Identification:
+    """Fit every candidate structure, choose by validation error, combine uncertainties.
+
+    Parameters
+    ----------
+    frf : FRF
+        Measured responses; ``frf.band`` is the band to fit (e.g. :func:`excited_band`).
+    machine : Machine
+        Catalog values.
+    coherent_band : (float, float), optional
+        The coherence band, recorded for the verdict (default ``frf.band``).
+
+    Returns
+    -------
+    Identification
+
+    Raises
+    ------
+    ValueError
+        If the band shows no antiresonance/resonance pair or no candidate is plausible.
+    """
+    lead = machine.screw_lead
+    features = find_features(frf, machine.omega_cc, n_pairs=1)
+    n_pairs = int(np.count_nonzero(features.rises >= STRICT_RISE_DB))
+    if n_pairs == 0:
+        raise ValueError(
+            f"no antiresonance/resonance pair of R·α_m/F_m rises {STRICT_RISE_DB:g} dB in the"
+            f" band {frf.band[0]:.4g}–{frf.band[1]:.4g} Hz: the sweep shows no mode to fit"
+        )
+    hold = _holdout(frf)
+    candidates: list[Candidate] = []
+    for n_masses, table_index in _structures(n_pairs):
+        feats = _candidate_features(features, n_masses, frf.band[1])
+        spec = _spec(n_masses, table_index, feats.n_extra, 1)
+        candidates.append(_try(frf, machine, spec, feats, hold, lead))
+    ranked = sorted((c.validation_error, i) for i, c in enumerate(candidates) if c.plausible)
+    for _, i in ranked[:2]:  # the best two structures with a second-order extra lag too
+        s = candidates[i].spec
+        feats = _candidate_features(features, s.n_masses, frf.band[1])
+        spec = _spec(s.n_masses, s.table_index, feats.n_extra, 2)
+        candidates.append(_try(frf, machine, spec, feats, hold, lead))
+    ranked = sorted((c.validation_error, i) for i, c in enumerate(candidates) if c.plausible)
+    if not ranked:
+        notes = "; ".join(f"{c.label}: {c.note}" for c in candidates)
+        raise ValueError(f"no plausible model fits the sweep ({notes})")
+    best_error, chosen = ranked[0]
+    best = candidates[chosen]
+    assert best.fit is not None
+    fit = _refit(frf, machine, best)
+    reason = (f"lowest validation error {best_error:.4g} on held-out bins among"
+              f" {len(ranked)} plausible candidates")
+    if len(ranked) > 1:
+        reason += f" (next: {candidates[ranked[1][1]].label}, {ranked[1][0]:.4g})"
+    equivalent = tuple(i for e, i in ranked if e <= (1.0 + EQUIVALENT_VALIDATION) * best_error)
+    lumped = lumped_values(fit.spec, fit.vector, lead)  # type: ignore[arg-type]
+    statistical, lag_cov = _statistical(fit, lead)
+    structural, dev_cov = _structural(lumped, [candidates[i].lumped for i in equivalent])
+    total = {k: math.hypot(statistical[k], structural[k]) for k in LUMPED}
+    return Identification(
+        fit=fit, candidates=tuple(candidates), chosen=chosen, reason=reason, lumped=lumped,
+        statistical=statistical, structural=structural, uncertainties=total,
+        lag_covariance=lag_cov + dev_cov, equivalent=equivalent, frf=frf,
+        coherent_band=frf.band if coherent_band is None else coherent_band,
+    )
+
+
+def identify_stage(
+    trace: Trace,
+    machine: Machine,
+    *,
+    coherence_threshold: float = DEFAULT_COHERENCE_THRESHOLD,
+    segment_length: int | None = None,
+    friction_compensation: bool = True,
+) -> Identification:
+    """Identify a stage from a sweep with model selection and total uncertainties.
+
+    Parameters
+    ----------
+    trace : Trace
+        The sweep (position loop open); ``force_true`` is never read.
+    machine : Machine
+        Catalog values.
+    coherence_threshold, segment_length
+        See :func:`~.frf.estimate_frf` (the coherence band is reported, the fit covers
+        the excited band, :func:`excited_band`).
+    friction_compensation : bool
+        Identify twice: the first model gives the timing and the rigid-body band in which
+        the sweep's Coulomb friction is estimated (:mod:`.sweep_friction`); the second
+        identification runs on the sweep with that friction taken out of the current.
+
+    Returns
+    -------
+    Identification
+    """
+    frf = estimate_frf(trace, machine, segment_length=segment_length,
+                       coherence_threshold=coherence_threshold)
+    band = excited_band(trace, frf)
+    first = select_model(dataclasses.replace(frf, band=band), machine, coherent_band=frf.band)
+    if not friction_compensation:
+        return first
+    features = find_features(first.frf, machine.omega_cc)
+    anti = features.antiresonances[features.rises >= STRICT_RISE_DB]
+    rigid = (band[0], 0.4 * float(anti[0]))  # select_model found at least one pair
+    stage = first.to_stage()
+    friction = sweep_friction(trace, stage, rigid)
+    clean = without_friction(trace, stage, friction, band[1] * 1.2)
+    frf = estimate_frf(clean, machine, segment_length=segment_length,
+                       coherence_threshold=coherence_threshold)
+    second = select_model(dataclasses.replace(frf, band=band), machine, coherent_band=frf.band)
+    return dataclasses.replace(second, friction=friction)
