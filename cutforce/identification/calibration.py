@@ -1,30 +1,35 @@
-"""Calibration of the force observer on force-free data, in the band it will be used in.
+"""Calibration of the force observer by its output on force-free data, in its band.
 
-An FRF fit minimises the misfit of a mechanical model, weighted over the whole sweep band;
-the observer needs something else: that its own output on data *without* a cutting force
-is as small as possible where the tooth-pass frequencies will be. The sweep is force-free,
-so MEDOB's output on it (Eq. 7 without the LPF) is friction plus what the observer gets
-wrong. Per frequency bin f of the whole-record spectra (W the current command, A_m and A_t
-the second differences of motor angle and table position, as the observer forms them)::
+An FRF fit ranks models by how well they describe the mechanics over the whole sweep; the
+observer needs something narrower: that its own output on data *without* a cutting force
+is small where the tooth-pass frequencies will be. The sweep is force-free, so MEDOB's
+output on it (Eq. 7 before the LPF) is friction plus what the observer gets wrong. Per bin
+f of the whole-record spectra (W the current command, A_m and A_t the second differences
+of motor angle and table position, as the observer forms them)::
 
-    E(f) = (K_t/R) Ĥ(f) W(f) − (J_r/R²)·R A_m(f) e^{jωT_a} − M_t A_t(f) e^{jωT_b}
-           − Σ friction regressors
+    E(f) = (K_t/R) Ĥ(f) W(f) − (J_r/R²) R A_m(f) e^{jωT_a} − M_t A_t(f) e^{jωT_b}
+           − F_t S_t(f) e^{jωT_b} − F_m S_m(f) e^{jωT_a} − c V_t(f) e^{jωT_b}
 
-with Ĥ the observer's own discrete current model (:func:`~cutforce.observers.lag.
-current_response_model`, triangle-averaged like the differences) and the dead times as
-advances onto the current's time base. Friction regressors: smoothed Coulomb sign and
-velocity of the table (advanced by T_b) and of the motor side (by T_a); their coefficients
-are nuisance parameters, so Coulomb friction — which flips with the zero-mean sweep and
-distorts its FRFs — does not bias the rest.
+with Ĥ the observer's own discrete current model (:func:`current_model_response`), the
+dead times as advances onto the current's time base, and friction as nuisance terms: the
+smoothed Coulomb signs of table and motor-side velocity and a viscous term, with
+non-negative coefficients fitted per candidate, so that Coulomb friction — which flips
+with the zero-mean sweep — is not counted as the observer's error.
+:func:`force_free_error` is the RMS of E relative to the thrust term over a band (each
+frequency counts alike, as a flat tooth-pass spectrum would).
 
-:func:`calibrate_observer` minimises ``Σ |E(f)|² / |(K_t/R) Ĥ W|²`` over the band (each
-frequency counts alike: a tooth-pass spectrum is not the sweep's): J_r, M_t and the friction
-coefficients by linear least squares, the timing by a two-parameter search around the
-identified values. Only the *relative* timing is calibrated — motor against table position
-and current against positions: a common shift of both dead times with the opposite change
-of the current lag (``(−1, +1, +1)`` in (τ, T_a, T_b)) leaves a force-free balance almost
-unchanged, it only moves the estimate in time, so it stays what the FRF fit found from the
-magnitude roll-off (its uncertainty is the identification's).
+What the observer's output can and cannot decide
+    The force-free balance pins the *relative* timing of current, motor angle and table
+    position, but not a common shift (both dead times later, the lag shorter): that only
+    moves the estimate in time. And the *inertia split* it prefers depends on where the
+    excitation enters — the sweep drives the motor, a cut the table — as soon as the
+    stage has modes the two inertias do not hold. A free minimisation of E over J_r, M_t
+    and the timing therefore finds values that cancel the sweep's error and miss the
+    cut's (measured on the stage family: it made MEDOB worse). :func:`calibrate_observer`
+    instead chooses, among the models the FRF cannot tell apart (the identification's
+    equivalent candidates, :attr:`~.select.Identification.equivalent`), the one whose
+    observer output on the force-free sweep is smallest in the band: the FRF decides
+    what is physically possible, the observer's output what is best for it.
 """
 
 from __future__ import annotations
@@ -34,47 +39,50 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.optimize
+import scipy.signal
 
+from cutforce.identification.select import Identification
+from cutforce.observers.base import ForceObserver
 from cutforce.observers.lag import current_response_model
 from cutforce.stage import StageParameters
 from cutforce.trace import Trace
 
-__all__ = ["Calibration", "calibrate_observer", "force_free_residual"]
+__all__ = [
+    "Calibration",
+    "calibrate_observer",
+    "choose_observer",
+    "current_model_response",
+    "force_free_error",
+    "force_free_output",
+]
 
 #: Smoothing velocity of the Coulomb sign regressors [m/s].
 SIGN_SMOOTHING = 1e-4
-#: Timing directions orthogonal to the common shift (−1, 1, 1) of (τ, T_a, T_b).
-_DIRECTIONS = np.array([[0.0, 1.0, -1.0], [2.0, 1.0, 1.0]]) / np.array([[math.sqrt(2.0)],
-                                                                         [math.sqrt(6.0)]])
-_TIME_SCALE = 1e-4
 
 
 @dataclass(frozen=True)
 class Calibration:
-    """Observer parameters calibrated on a force-free sweep.
+    """The observer's model chosen by its force-free output in a band.
 
     Parameters
     ----------
     stage : StageParameters
-        The identified stage with J_r, M_t, ω_comp and the dead times calibrated.
+        Parameters of the chosen candidate (what MEDOB uses).
     band : (float, float)
         Band of the calibration [Hz].
-    residual_before, residual_after : float
-        RMS of E/((K_t/R) Ĥ W) over the band with the identified and the calibrated values
-        (the observer's relative force-free error).
-    friction : dict of str to float
-        Nuisance coefficients: ``table_coulomb`` [N], ``table_viscous`` [N·s/m],
-        ``motor_coulomb`` [N at the table], ``motor_viscous`` [N·s/m].
-    timing_shift : (float, float)
-        The calibrated moves along the two relative-timing directions [s].
+    chosen : int
+        Index of the chosen candidate in the identification's candidates.
+    errors : dict of int to float
+        :func:`force_free_error` of every candidate considered.
+    identified_error : float
+        The same for the identification's own choice.
     """
 
     stage: StageParameters
     band: tuple[float, float]
-    residual_before: float
-    residual_after: float
-    friction: dict[str, float]
-    timing_shift: tuple[float, float]
+    chosen: int
+    errors: dict[int, float]
+    identified_error: float
 
 
 @dataclass(frozen=True)
@@ -83,37 +91,51 @@ class _Spectra:
     current: np.ndarray
     motor: np.ndarray  # R·α_m
     table: np.ndarray  # a_t
-    regressors: np.ndarray  # (n_bins, 4): table sign, table velocity, motor sign, motor vel.
+    regressors: np.ndarray  # (n_bins, 3): table sign, motor sign, table velocity
+    sample_period: float
 
 
 def _spectra(trace: Trace, screw_lead: float, band: tuple[float, float]) -> _Spectra:
     dt = trace.sample_period
     r = screw_lead / (2.0 * math.pi)
     n = len(trace)
-    motor = np.zeros(n)
-    table = np.zeros(n)
+    motor, table, v_t, v_m = (np.zeros(n) for _ in range(4))
     motor[2:] = r * np.diff(trace.motor_angle, 2) / dt**2  # R α_m, centred on k−1
     table[2:] = np.diff(trace.table_position, 2) / dt**2  # a_t
-    v_t = np.zeros(n)
-    v_m = np.zeros(n)
     v_t[2:] = (trace.table_position[2:] - trace.table_position[:-2]) / (2.0 * dt)
     v_m[2:] = r * (trace.motor_angle[2:] - trace.motor_angle[:-2]) / (2.0 * dt)
-    regs = [v_t / np.hypot(v_t, SIGN_SMOOTHING), v_t, v_m / np.hypot(v_m, SIGN_SMOOTHING), v_m]
+    regs = [v_t / np.hypot(v_t, SIGN_SMOOTHING), v_m / np.hypot(v_m, SIGN_SMOOTHING), v_t]
     f = np.fft.rfftfreq(n, dt)
     sel = (f >= band[0]) & (f <= band[1])
+    if np.count_nonzero(sel) < 50:
+        raise ValueError(f"calibration band {band[0]:g}–{band[1]:g} Hz holds"
+                         f" {np.count_nonzero(sel)} bins of the record; widen it")
     return _Spectra(
         f[sel], np.fft.rfft(trace.current)[sel], np.fft.rfft(motor)[sel],
-        np.fft.rfft(table)[sel], np.column_stack([np.fft.rfft(x)[sel] for x in regs]),
+        np.fft.rfft(table)[sel], np.column_stack([np.fft.rfft(x)[sel] for x in regs]), dt,
     )
 
 
 def current_model_response(stage: StageParameters, frequency: np.ndarray,
                            sample_period: float) -> np.ndarray:
-    """Ī/W of the observer's discrete current model at ``frequency`` [Hz], centred like Eq. 7.
+    """Return Ī/W of the observer's discrete current model, centred like Eq. (7)'s terms.
 
     ``Ī[j] = r ξ[j−2] + g2 w[j−2] + g1 w[j−1]`` with ``ξ[k+1] = Φ ξ[k] + Γ w[k]``
     (:class:`~cutforce.observers.lag.CurrentModel`), referred to the second difference's
     centre j − 1.
+
+    Parameters
+    ----------
+    stage : StageParameters
+        ω_cc, ω_comp and the extra lag's order and damping are used.
+    frequency : ndarray
+        [Hz].
+    sample_period : float
+        [s].
+
+    Returns
+    -------
+    ndarray of complex
     """
     model = current_response_model(stage.omega_cc, stage.omega_comp, sample_period,
                                    stage.comp_order, stage.comp_damping)
@@ -121,63 +143,108 @@ def current_model_response(stage: StageParameters, frequency: np.ndarray,
     k = model.n_states
     state = np.zeros(z.size, dtype=complex)
     if k:
-        eye = np.eye(k)
-        x = np.linalg.solve(z[:, None, None] * eye - model.phi[:k, :k],
+        x = np.linalg.solve(z[:, None, None] * np.eye(k) - model.phi[:k, :k],
                             np.broadcast_to(model.gamma[:k, None], (z.size, k, 1)))[:, :, 0]
         state = x @ model.r[:k]
-    # z^{-2} (r ξ + g2) + g1 z^{-1}, times z (the centre j − 1)
-    return (state + model.g2) / z + model.g1
+    return (state + model.g2) / z + model.g1  # z⁻²(r ξ + g2) + g1 z⁻¹, times z
 
 
-def _solve(spectra: _Spectra, stage: StageParameters, sample_period: float
-           ) -> tuple[np.ndarray, np.ndarray]:
-    """Weighted residual (stacked real/imag) and LS coefficients [J/R², M, friction ×4]."""
+def _error(spectra: _Spectra, stage: StageParameters) -> float:
+    """RMS of E/thrust over the band, friction coefficients fitted (non-negative)."""
     r = stage.R
     om = 2.0 * math.pi * spectra.frequency
     adv_m = np.exp(1j * om * stage.motor_dead_time)
     adv_t = np.exp(1j * om * stage.table_dead_time)
     thrust = stage.torque_constant / r * current_model_response(
-        stage, spectra.frequency, sample_period) * spectra.current
-    scale = 1.0 / np.maximum(np.abs(thrust), 1e-12 * np.max(np.abs(thrust)))
-    cols = np.column_stack([
-        spectra.motor * adv_m, spectra.table * adv_t,
-        spectra.regressors[:, 0] * adv_t, spectra.regressors[:, 1] * adv_t,
-        spectra.regressors[:, 2] * adv_m, spectra.regressors[:, 3] * adv_m,
-    ]) * scale[:, None]
-    y = thrust * scale
+        stage, spectra.frequency, spectra.sample_period) * spectra.current
+    weight = 1.0 / np.maximum(np.abs(thrust), 1e-9 * np.max(np.abs(thrust)))
+    inertial = (stage.motor_inertia / r**2) * spectra.motor * adv_m + stage.table_mass * (
+        spectra.table * adv_t)
+    y = (thrust - inertial) * weight
+    cols = spectra.regressors * np.column_stack([adv_t, adv_m, adv_t]) * weight[:, None]
     a = np.vstack([cols.real, cols.imag])
     b = np.r_[y.real, y.imag]
     norm = np.linalg.norm(a, axis=0)
     norm[norm == 0] = 1.0
-    coef, *_ = np.linalg.lstsq(a / norm, b, rcond=None)
-    coef = coef / norm
-    return b - a @ coef, coef
+    fit = scipy.optimize.lsq_linear(a / norm, b, bounds=(0.0, np.inf))
+    res = b - (a / norm) @ fit.x
+    return float(np.sqrt(2.0 * np.mean(res**2)))
 
 
-def _timed(stage: StageParameters, shift: np.ndarray) -> StageParameters:
-    """Stage with (τ, T_a, T_b) moved along the relative-timing directions by ``shift`` [s]."""
-    tau = 1.0 / stage.omega_comp if math.isfinite(stage.omega_comp) else 0.0
-    d_tau, d_a, d_b = shift @ _DIRECTIONS
-    new_tau = max(tau + d_tau, 0.0)
-    return stage.replace(
-        omega_comp=1.0 / new_tau if new_tau > 0 else math.inf,
-        motor_dead_time=max(stage.motor_dead_time + d_a, 0.0),
-        table_dead_time=max(stage.table_dead_time + d_b, 0.0),
-    )
-
-
-def force_free_residual(
+def force_free_error(
     trace: Trace, stage: StageParameters, band: tuple[float, float]
 ) -> float:
-    """RMS relative force-free error of MEDOB with ``stage`` over ``band`` (friction fitted).
+    """Relative RMS force-free error of MEDOB with ``stage`` in ``band`` (module docstring).
 
     Parameters
     ----------
     trace : Trace
-        A force-free record (the sweep).
+        A force-free record (the sweep); ``force_true`` is never read.
     stage : StageParameters
-        The observer's parameters (J_r and M_t are refitted away only for the friction
-        terms: they are held at the stage's values here).
+        The observer's parameters.
+    band : (float, float)
+        [Hz].
+
+    Returns
+    -------
+    float
+        RMS over the band's bins of |E| / |(K_t/R) Ĥ W| (friction removed as far as its
+        regressors explain it).
+    """
+    return _error(_spectra(trace, stage.screw_lead, band), stage)
+
+
+def calibrate_observer(
+    sweep: Trace, identification: Identification, band: tuple[float, float]
+) -> Calibration:
+    """Choose the observer's model by its force-free output in ``band`` (module docstring).
+
+    Parameters
+    ----------
+    sweep : Trace
+        The identification sweep (force-free).
+    identification : Identification
+        Its candidates; those in ``identification.equivalent`` are considered.
+    band : (float, float)
+        Where the observer will be used [Hz]: the expected tooth-pass frequencies and the
+        harmonics the evaluation keeps.
+
+    Returns
+    -------
+    Calibration
+    """
+    ident = identification
+    spectra = _spectra(sweep, ident.fit.machine.screw_lead, band)
+    stages = {ident.chosen: ident.to_stage()}
+    for i in ident.equivalent:
+        fit = ident.candidates[i].fit
+        if i != ident.chosen and fit is not None:
+            stages[i] = fit.to_stage()
+    errors = {i: _error(spectra, stage) for i, stage in stages.items()}
+    chosen = min(errors, key=errors.__getitem__)
+    stage = stages[chosen]
+    if chosen != ident.chosen:
+        stage = stage.replace(source=f"{stage.source}; chosen by the force-free observer output"
+                              f" in {band[0]:.4g}–{band[1]:.4g} Hz")
+    return Calibration(stage, (float(band[0]), float(band[1])), chosen, errors,
+                       errors[ident.chosen])
+
+
+def force_free_output(
+    observer: ForceObserver, trace: Trace, band: tuple[float, float]
+) -> float:
+    """RMS [N] of an observer's output on a force-free record, band-passed to ``band``.
+
+    The estimate's valid stretch is filtered by a zero-phase 4th-order Butterworth
+    band-pass; what remains is friction (common to every observer of the same stage)
+    plus the observer's own error in the band.
+
+    Parameters
+    ----------
+    observer : ForceObserver
+        Any observer, without a friction map (the record is not an idling run).
+    trace : Trace
+        Force-free record (the sweep).
     band : (float, float)
         [Hz].
 
@@ -185,101 +252,37 @@ def force_free_residual(
     -------
     float
     """
-    spectra = _spectra(trace, stage.screw_lead, band)
-    res, _ = _solve_fixed(spectra, stage, trace.sample_period)
-    return float(np.sqrt(np.mean(res**2) * 2.0))
+    est = observer.estimate(trace.without_truth())
+    idx = np.flatnonzero(est.valid)
+    force = est.force[idx[0] : idx[-1] + 1]
+    sos = scipy.signal.butter(4, band, "bandpass", output="sos", fs=1.0 / trace.sample_period)
+    return float(np.sqrt(np.mean(scipy.signal.sosfiltfilt(sos, force) ** 2)))
 
 
-def _solve_fixed(spectra: _Spectra, stage: StageParameters, sample_period: float
-                 ) -> tuple[np.ndarray, np.ndarray]:
-    """Residual with J_r and M_t held at the stage's values (friction still fitted)."""
-    r = stage.R
-    om = 2.0 * math.pi * spectra.frequency
-    adv_m = np.exp(1j * om * stage.motor_dead_time)
-    adv_t = np.exp(1j * om * stage.table_dead_time)
-    thrust = stage.torque_constant / r * current_model_response(
-        stage, spectra.frequency, sample_period) * spectra.current
-    scale = 1.0 / np.maximum(np.abs(thrust), 1e-12 * np.max(np.abs(thrust)))
-    known = (stage.motor_inertia / r**2) * spectra.motor * adv_m + stage.table_mass * (
-        spectra.table * adv_t)
-    y = (thrust - known) * scale
-    cols = np.column_stack([
-        spectra.regressors[:, 0] * adv_t, spectra.regressors[:, 1] * adv_t,
-        spectra.regressors[:, 2] * adv_m, spectra.regressors[:, 3] * adv_m,
-    ]) * scale[:, None]
-    a = np.vstack([cols.real, cols.imag])
-    b = np.r_[y.real, y.imag]
-    norm = np.linalg.norm(a, axis=0)
-    norm[norm == 0] = 1.0
-    coef, *_ = np.linalg.lstsq(a / norm, b, rcond=None)
-    return b - a @ (coef / norm), coef / norm
+def choose_observer(
+    observers: dict[str, ForceObserver], trace: Trace, band: tuple[float, float]
+) -> tuple[str, dict[str, float]]:
+    """Choose the observer with the smallest force-free output in ``band``.
 
-
-def calibrate_observer(
-    sweep: Trace,
-    stage: StageParameters,
-    band: tuple[float, float],
-    *,
-    timing: bool = True,
-) -> Calibration:
-    """Calibrate J_r, M_t and the relative timing of MEDOB on a force-free sweep.
+    The Kalman observer's chain may miss a mode the sweep did not show (above its band,
+    or hidden in noise); MEDOB needs no chain. On the force-free sweep both should output
+    only friction: the one that outputs less in the band the cut will excite errs less
+    there. This is how the Kalman observer falls back to MEDOB's quality where its chain
+    is wrong.
 
     Parameters
     ----------
-    sweep : Trace
-        The identification sweep (force-free; ``force_true`` is never read).
-    stage : StageParameters
-        Identified stage (start values; catalog K_t, lead and ω_cc are kept).
+    observers : dict of str to ForceObserver
+        Candidates by name (e.g. ``{"kalman": ..., "medob": ...}``), without friction maps.
+    trace : Trace
+        Force-free record (the sweep).
     band : (float, float)
-        Where the observer will be used [Hz]: the expected tooth-pass frequencies and the
-        harmonics the evaluation keeps.
-    timing : bool
-        Also calibrate the relative timing (module docstring); else only J_r and M_t.
+        [Hz].
 
     Returns
     -------
-    Calibration
-
-    Raises
-    ------
-    ValueError
-        If the band holds fewer than 50 bins of the record's spectrum.
+    (str, dict of str to float)
+        The chosen name and every candidate's :func:`force_free_output`.
     """
-    spectra = _spectra(sweep, stage.screw_lead, band)
-    if spectra.frequency.size < 50:
-        raise ValueError(f"calibration band {band[0]:g}–{band[1]:g} Hz holds"
-                         f" {spectra.frequency.size} bins; widen it")
-    dt = sweep.sample_period
-    before, _ = _solve_fixed(spectra, stage, dt)
-    shift = np.zeros(2)
-    if timing:
-        fit = scipy.optimize.least_squares(
-            lambda u: _solve(spectra, _timed(stage, u * _TIME_SCALE), dt)[0],
-            np.zeros(2), x_scale=1.0, diff_step=1e-3, max_nfev=60,
-        )
-        shift = fit.x * _TIME_SCALE
-    timed = _timed(stage, shift)
-    res, coef = _solve(spectra, timed, dt)
-    r = stage.R
-    motor_inertia, table_mass = float(coef[0]) * r * r, float(coef[1])
-    if not (motor_inertia > 0 and table_mass > 0):
-        raise ValueError(
-            f"calibration gave J_r = {motor_inertia:.3g} kg·m², M_t = {table_mass:.3g} kg in"
-            f" {band[0]:g}–{band[1]:g} Hz: the band does not separate the two inertias"
-        )
-    calibrated = timed.replace(
-        motor_inertia=motor_inertia, table_mass=table_mass,
-        source=f"{stage.source}; calibrated on a force-free sweep, {band[0]:.4g}–"
-        f"{band[1]:.4g} Hz",
-    )
-    return Calibration(
-        stage=calibrated,
-        band=(float(band[0]), float(band[1])),
-        residual_before=float(np.sqrt(2.0 * np.mean(before**2))),
-        residual_after=float(np.sqrt(2.0 * np.mean(res**2))),
-        friction={
-            "table_coulomb": float(coef[2]), "table_viscous": float(coef[3]),
-            "motor_coulomb": float(coef[4]), "motor_viscous": float(coef[5]),
-        },
-        timing_shift=(float(shift[0]), float(shift[1])),
-    )
+    outputs = {name: force_free_output(obs, trace, band) for name, obs in observers.items()}
+    return min(outputs, key=outputs.__getitem__), outputs

@@ -68,6 +68,8 @@ _STEP3 = ("motor_damping", "table_damping", "lag_time_constant",
 #: Range and start of ζ of a second-order extra current lag.
 _LAG_DAMPING_RANGE = (0.3, 3.0)
 _LAG_DAMPING_START = 0.8
+#: Range of a fitted current-loop time constant around the catalog's (factor).
+_CURRENT_LOOP_RANGE = 3.0
 
 
 @dataclass
@@ -200,6 +202,13 @@ def _problem(frf: FRF, machine: Machine, spec: ModelSpec, p0: np.ndarray,
     if spec.lag_order == 2:  # ζ of a second-order extra lag, on its own scale
         lower[spec.index("lag_damping")] = _LAG_DAMPING_RANGE[0]
         upper[spec.index("lag_damping")] = _LAG_DAMPING_RANGE[1]
+    if spec.free_current_loop:  # 1/ω_cc within a factor of the catalog's design
+        i = spec.index("current_loop_time_constant")
+        scale[i] = _TIME_SCALE
+        design = 1.0 / machine.omega_cc if math.isfinite(machine.omega_cc) else 0.0
+        lower[i] = design / _CURRENT_LOOP_RANGE / _TIME_SCALE
+        upper[i] = (design * _CURRENT_LOOP_RANGE if design > 0 else MAX_LAG_TIME_CONSTANT) / (
+            _TIME_SCALE)
     return _Problem(
         spec, f, frf.table[band], frf.motor[band],
         _weights(frf.table_coherence[band], f, weighting),
@@ -235,6 +244,9 @@ def _mechanics_start(spec: ModelSpec, features: Features, machine: Machine) -> n
         p[n : 2 * n - 1] = stiffnesses
     if spec.lag_order == 2:
         p[spec.index("lag_damping")] = _LAG_DAMPING_START
+    if spec.free_current_loop:
+        p[spec.index("current_loop_time_constant")] = (
+            1.0 / machine.omega_cc if math.isfinite(machine.omega_cc) else 0.0)
     start = spec.n_mechanics
     k0 = features.n_modelled
     for k, f_t in enumerate(features.extra_table_zeros()):
@@ -330,6 +342,27 @@ def fit_frf(
     return build_result(problem, p, res, features, frf, machine)
 
 
+def _lag_grid(problem: _Problem, p: np.ndarray) -> np.ndarray:
+    """Return the best start of (T_a, T_b) on a grid of 100 µs steps up to 2 ms (τ = 0).
+
+    A phase-slope start fails when the band away from the modes is two short stretches far
+    apart (a stage with modes across most of the band); the grid finds the right basin.
+    """
+    spec = problem.spec
+    ia, ib = spec.index("motor_dead_time"), spec.index("table_dead_time")
+    grid = np.arange(0.0, 2.0e-3 + 1e-9, 100e-6)
+    best, best_cost = p, math.inf
+    for t_a in grid:
+        for t_b in grid:
+            q = p.copy()
+            q[ia], q[ib] = t_a, t_b
+            r = problem.residual(q)
+            cost = float(r @ r)
+            if cost < best_cost:
+                best, best_cost = q, cost
+    return best
+
+
 def start_fit(
     frf: FRF,
     machine: Machine,
@@ -337,10 +370,13 @@ def start_fit(
     features: Features,
     frequency_weighting: str = "log",
     max_nfev: int | None = None,
+    lag_grid: bool = False,
 ) -> tuple[_Problem, np.ndarray]:
     """Run steps 1–3 of the fit (module docstring): return the problem and the start vector.
 
-    ``max_nfev`` caps the evaluations of step 3 (default: see :meth:`_Problem.solve`).
+    ``max_nfev`` caps the evaluations of step 3 (default: see :meth:`_Problem.solve`);
+    ``lag_grid`` also tries a grid of dead times before step 3 and starts from whichever of
+    it and the phase-slope start fits better.
     """
     p0 = _mechanics_start(spec, features, machine)
     problem = _problem(frf, machine, spec, p0, frequency_weighting)
@@ -351,11 +387,18 @@ def start_fit(
         costs.append(float(r @ r))
     p = _with_zeta(spec, p0, _ZETA_GRID[int(np.argmin(costs))])
     # step 3: lags and ground dampers with the mechanics held
-    p = _lag_start(problem, p, features)
+    slope = _lag_start(problem, p, features)
+    p = slope
+    if lag_grid:
+        gridded = _lag_grid(problem, slope)
+        r_slope, r_grid = problem.residual(slope), problem.residual(gridded)
+        p = gridded if r_grid @ r_grid < r_slope @ r_slope else slope
     lag_free = np.zeros(spec.size, dtype=bool)
     lag_free[[spec.index(name) for name in _STEP3]] = True
     if spec.lag_order == 2:
         lag_free[spec.index("lag_damping")] = True
+    if spec.free_current_loop:
+        lag_free[spec.index("current_loop_time_constant")] = True
     p, _ = problem.solve(p, lag_free, max_nfev)
     return problem, p
 

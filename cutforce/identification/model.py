@@ -30,7 +30,10 @@ Higher modes
 Extra current lag
     First order (``lag_order`` 1, the paper's Eq. 8): ``ω_comp/(s + ω_comp)`` with
     ``τ = 1/ω_comp``. Second order (``lag_order`` 2): ``ω²/(s² + 2ζωs + ω²)`` with
-    ``τ = 1/ω`` and one more parameter ``lag_damping`` ζ, placed before τ.
+    ``τ = 1/ω`` and one more parameter ``lag_damping`` ζ, placed before τ. With
+    ``free_current_loop`` the current loop's own bandwidth is fitted too (parameter
+    ``current_loop_time_constant`` = 1/ω_cc, first of the lag parameters) instead of
+    taking the catalog's design value: a real loop is seldom exactly as designed.
 
 Masses, stiffnesses and mode frequencies are fitted on a log scale; dampers, damping
 ratios, τ and dead times on a linear scale with lower bound 0. ``τ = 0`` means no extra
@@ -79,6 +82,8 @@ class ModelSpec:
         Which parameters are fitted on a log scale.
     lag_order : {1, 2}
         Order of the extra current lag (module docstring).
+    free_current_loop : bool
+        Whether ω_cc is fitted (module docstring).
     """
 
     kind: str
@@ -88,6 +93,7 @@ class ModelSpec:
     names: tuple[str, ...]
     log: np.ndarray
     lag_order: int = 1
+    free_current_loop: bool = False
 
     @property
     def n_mechanics(self) -> int:
@@ -135,12 +141,21 @@ class ModelSpec:
         """ζ of a second-order extra lag (1.0 for the first-order model)."""
         return float(p[-4]) if self.lag_order == 2 else 1.0
 
+    def current_loop(self, p: np.ndarray, omega_cc: float) -> float:
+        """Return the current loop's bandwidth [rad/s]: fitted, or the catalog's ``omega_cc``."""
+        if not self.free_current_loop:
+            return omega_cc
+        tau = float(p[self.index("current_loop_time_constant")])
+        return 1.0 / tau if tau > 0 else math.inf
+
     def label(self) -> str:
         """Short description: ``"dual"``, ``"chain 4 (table 2)"``, ``+2 factors``, lag order."""
         text = "dual" if self.kind == "dual" else (
             f"chain {self.n_masses} (table {self.table_index})")
         if self.n_extra:
             text += f" + {self.n_extra} factor{'s' if self.n_extra > 1 else ''}"
+        if self.free_current_loop:
+            text += ", fitted current loop"
         return text + (", 2nd-order lag" if self.lag_order == 2 else "")
 
     def mechanical_response(
@@ -199,7 +214,8 @@ class ModelSpec:
         tau, t_a, t_b = self.lags(p)
         omega_comp = 1.0 / tau if tau > 0 else math.inf
         common = current_response(
-            frequency, omega_cc, omega_comp, self.lag_order, self.lag_damping(p)
+            frequency, self.current_loop(p, omega_cc), omega_comp, self.lag_order,
+            self.lag_damping(p),
         ) * logging_response(frequency, sample_period)
         return (
             table * common * dead_time_response(frequency, t_b),
@@ -235,10 +251,11 @@ def _quadratic(s: np.ndarray, frequency: float, zeta: float) -> np.ndarray:
 _LAGS = ("lag_time_constant", "motor_dead_time", "table_dead_time")
 
 
-def _lag_names(lag_order: int) -> tuple[str, ...]:
+def _lag_names(lag_order: int, free_current_loop: bool = False) -> tuple[str, ...]:
     if lag_order not in (1, 2):
         raise ValueError(f"lag_order must be 1 or 2, got {lag_order!r}")
-    return ("lag_damping", *_LAGS) if lag_order == 2 else _LAGS
+    names = ("lag_damping", *_LAGS) if lag_order == 2 else _LAGS
+    return ("current_loop_time_constant", *names) if free_current_loop else names
 _EXTRA = ("resonance", "motor_zero", "table_zero",
           "resonance_damping", "motor_zero_damping", "table_zero_damping")
 
@@ -252,20 +269,25 @@ def _extra_log(n_extra: int) -> list[bool]:
     return [True, True, True, False, False, False] * n_extra
 
 
-def dual_spec(n_extra: int = 0, lag_order: int = 1) -> ModelSpec:
+def dual_spec(n_extra: int = 0, lag_order: int = 1, free_current_loop: bool = False
+              ) -> ModelSpec:
     """Parameter layout of the dual-inertia model with ``n_extra`` higher-mode factors."""
-    lags = _lag_names(lag_order)
+    lags = _lag_names(lag_order, free_current_loop)
     names = (
         "motor_mass", "table_mass", "stiffness", "spring_damping", "motor_damping",
         "table_damping", *_extra_names(2, n_extra), *lags,
     )
     log = np.array([True, True, True, False, False, False] + _extra_log(n_extra)
                    + [False] * len(lags))
-    return ModelSpec("dual", 2, 1, n_extra, names, log, lag_order)
+    return ModelSpec("dual", 2, 1, n_extra, names, log, lag_order, free_current_loop)
 
 
 def chain_spec(
-    n_masses: int, table_index: int = 1, n_extra: int = 0, lag_order: int = 1
+    n_masses: int,
+    table_index: int = 1,
+    n_extra: int = 0,
+    lag_order: int = 1,
+    free_current_loop: bool = False,
 ) -> ModelSpec:
     """Parameter layout of an N-mass chain (``n_masses`` ≥ 2) with higher-mode factors."""
     if n_masses < 2:
@@ -281,8 +303,8 @@ def chain_spec(
         "motor_damping",
         "table_damping",
         *_extra_names(n, n_extra),
-        *_lag_names(lag_order),
+        *_lag_names(lag_order, free_current_loop),
     )
     log = np.array([True] * (2 * n - 1) + [False] * (n + 1) + _extra_log(n_extra)
-                   + [False] * len(_lag_names(lag_order)))
-    return ModelSpec("chain", n, table_index, n_extra, names, log, lag_order)
+                   + [False] * len(_lag_names(lag_order, free_current_loop)))
+    return ModelSpec("chain", n, table_index, n_extra, names, log, lag_order, free_current_loop)

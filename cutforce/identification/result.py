@@ -43,6 +43,7 @@ UNITS: dict[str, str] = {
     "motor_damping": "N·m·s/rad",
     "table_damping": "N·s/m",
     "omega_comp": "rad/s",
+    "omega_cc": "rad/s",
     "comp_damping": "",
     "motor_dead_time": "s",
     "table_dead_time": "s",
@@ -213,7 +214,7 @@ class FitResult:
             stiffness=stiffness,
             motor_damping=par["motor_damping"],
             table_damping=par["table_damping"],
-            omega_cc=self.machine.omega_cc,
+            omega_cc=par.get("omega_cc", self.machine.omega_cc),
             omega_comp=par["omega_comp"],
             comp_order=self.spec.lag_order if self.spec is not None else 1,
             comp_damping=par.get("comp_damping", 1.0),
@@ -241,6 +242,9 @@ def _physical(spec: ModelSpec, p: np.ndarray, sigma: np.ndarray, r2: float) -> t
             errors["omega_comp"] = s / v**2 if v > 0 else math.nan
         elif name == "lag_damping":
             values["comp_damping"], errors["comp_damping"] = v, s
+        elif name == "current_loop_time_constant":
+            values["omega_cc"] = 1.0 / v if v > 0 else math.inf
+            errors["omega_cc"] = s / v**2 if v > 0 else math.nan
         else:
             values[name], errors[name] = v, s
     return values, errors

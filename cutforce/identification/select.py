@@ -7,10 +7,11 @@
    is kept only as a warning), every bin weighted by its coherence as in :mod:`.fit`.
 2. **Candidates.** Every chain the sweep can support: N = 2 … min(5, max(3, p + 1)) masses
    for the p antiresonance/resonance pairs that rise at least :data:`STRICT_RISE_DB` (noise
-   and notch ripples make smaller ones), the linear encoder on any element after the motor,
+   and notch ripples make smaller ones; at most the :data:`MAX_PAIRS` most prominent), the
+   linear encoder on any element after the motor,
    the pairs the mechanics does not hold as higher-mode factors, a mode above the band when
-   N − 1 > p; each with a first-order extra current lag, and the two best also with a
-   second-order one.
+   N − 1 > p; each with a first-order extra current lag and the catalog's ω_cc, and the two
+   best also with a second-order extra lag, and with the current loop's ω_cc fitted.
 3. **Validation.** Each candidate is fitted with every fourth block of
    :data:`HOLDOUT_BLOCK_BINS` bins held out; its validation error is the coherence- and
    log-frequency-weighted RMS of the complex log-ratio (model/measured) on the held-out
@@ -25,8 +26,10 @@
    model-structure spread — the RMS
    deviation from the chosen value over every plausible candidate whose validation error
    is within :data:`EQUIVALENT_VALIDATION` of the best (the data cannot tell them apart),
-   including the chosen model fitted without the held-out blocks. τ, T_a and T_b get a
-   full covariance the same way, hence their correlation.
+   including the chosen model fitted without the held-out blocks, and over the chosen
+   model refitted on the band without its top and without its bottom (held-out bands,
+   :func:`_band_refits`: what the fit leans on at either end). τ, T_a and T_b get a full
+   covariance the same way, hence their correlation.
 
 The lumping is :meth:`~cutforce.models.MultiMassChain.dual_inertia_split`: cut at the softest
 spring between motor and table. τ is 1/ω_comp for a first-order lag and 2ζ/ω for a
@@ -70,10 +73,15 @@ HOLDOUT_EVERY = 4
 #: Candidates within this relative margin of the best validation error count as plausible
 #: alternatives for the model-structure uncertainty.
 EQUIVALENT_VALIDATION = 0.25
+#: The chosen model is refitted on the band less this share (on a log scale) at its top,
+#: and at its bottom.
+BAND_SPLIT = 0.25
 #: Least mass of the table element relative to the rigid mass for a plausible fit.
 MIN_TABLE_SHARE = 0.02
-#: Least rise from antiresonance to resonance [dB] of a pair that sets the model order.
+#: Least rise from antiresonance to resonance [dB] of a pair that sets the model order, and
+#: the most such pairs counted (the most prominent).
 STRICT_RISE_DB = 3.0
+MAX_PAIRS = 3
 #: Level below the excitation's 95th percentile [dB] where the excited band ends.
 EXCITATION_DB = 45.0
 _GAP_RATIO = 1.6
@@ -86,8 +94,10 @@ LUMPED = ("motor_inertia", "table_mass", "rigid_mass", "lag_time_constant",
 _LAG = ("lag_time_constant", "motor_dead_time", "table_dead_time")
 
 
-def lumped_values(spec: ModelSpec, vector: np.ndarray, screw_lead: float) -> dict[str, float]:
-    """Lumped quantities of a fitted vector (module docstring), SI.
+def lumped_values(
+    spec: ModelSpec, vector: np.ndarray, screw_lead: float, omega_cc: float = math.inf
+) -> dict[str, float]:
+    """Return the lumped quantities of a fitted vector (module docstring), SI.
 
     Parameters
     ----------
@@ -97,6 +107,10 @@ def lumped_values(spec: ModelSpec, vector: np.ndarray, screw_lead: float) -> dic
         Fitted parameters (table-equivalent units).
     screw_lead : float
         [m/rev].
+    omega_cc : float
+        The catalog's designed current-loop bandwidth [rad/s]: with a fitted current loop,
+        τ is the delay it and the extra lag add over the design, ``1/ω_cc,fit − 1/ω_cc +
+        τ_extra``.
 
     Returns
     -------
@@ -112,6 +126,10 @@ def lumped_values(spec: ModelSpec, vector: np.ndarray, screw_lead: float) -> dic
     tau, t_a, t_b = spec.lags(vector)
     if spec.lag_order == 2 and tau > 0:
         tau = 2.0 * spec.lag_damping(vector) * tau  # 2ζ/ω with τ = 1/ω
+    if spec.free_current_loop:
+        fitted = spec.current_loop(vector, omega_cc)
+        tau += (1.0 / fitted if math.isfinite(fitted) else 0.0) - (
+            1.0 / omega_cc if math.isfinite(omega_cc) else 0.0)
     return {
         "motor_inertia": motor,
         "table_mass": table,
@@ -280,9 +298,22 @@ def _weighted_error(spec: ModelSpec, vector: np.ndarray, frf: FRF, mask: np.ndar
     return math.sqrt(float(np.sum(wt**2 * et) + np.sum(wm**2 * em)) / total)
 
 
+def _strict(features: Features) -> np.ndarray:
+    """Return the mask of the pairs that set the model order.
+
+    Rise ≥ :data:`STRICT_RISE_DB`, at most :data:`MAX_PAIRS` of them (the most prominent;
+    noise at a notch makes many small ones).
+    """
+    rises = features.rises
+    keep = rises >= STRICT_RISE_DB
+    if np.count_nonzero(keep) > MAX_PAIRS:
+        keep &= rises >= np.sort(rises[keep])[-MAX_PAIRS]
+    return keep
+
+
 def _candidate_features(features: Features, n_masses: int, f_top: float) -> Features:
     """Features holding the strict pairs, plus modes above the band for spare masses."""
-    keep = features.rises >= STRICT_RISE_DB
+    keep = _strict(features)
     anti, res = features.antiresonances[keep], features.resonances[keep]
     rises = features.rises[keep]
     for k in range(n_masses - 1 - anti.size):  # a mode above the band per spare mass
@@ -313,13 +344,14 @@ def _try(frf: FRF, machine: Machine, spec: ModelSpec, features: Features,
          hold: np.ndarray, lead: float) -> Candidate:
     train = _without(frf, hold)
     try:
-        problem, p = start_fit(train, machine, spec, features, max_nfev=CANDIDATE_NFEV)
+        problem, p = start_fit(train, machine, spec, features, max_nfev=CANDIDATE_NFEV,
+                               lag_grid=True)
         p, res = problem.solve(p, np.ones(spec.size, dtype=bool), CANDIDATE_NFEV)
         fit = build_result(problem, p, res, features, train, machine)
     except (ValueError, np.linalg.LinAlgError) as exc:
         nan = dict.fromkeys(LUMPED, math.nan)
         return Candidate(spec.label(), spec, math.nan, math.nan, False, nan, str(exc))
-    lumped = lumped_values(spec, p, lead)
+    lumped = lumped_values(spec, p, lead, machine.omega_cc)
     note = _plausibility(spec, p)
     if not all(math.isfinite(v) for v in lumped.values()):
         note = note or "non-finite lumped values"
@@ -343,6 +375,32 @@ def _refit(frf: FRF, machine: Machine, candidate: Candidate) -> FitResult:
     return build_result(problem, p, res, candidate.features, frf, machine)
 
 
+def _band_refits(frf: FRF, machine: Machine, fit: FitResult) -> list[dict[str, float]]:
+    """Lumped values of the chosen model refitted on the band less its top or bottom.
+
+    Each sub-band drops the share :data:`BAND_SPLIT` of the band (on a log-frequency
+    scale) at one end. Where the
+    model is right the values barely move; where it compensates something it does not
+    describe (friction at the bottom, the lag's roll-off or a mode above the band at the
+    top) they move by about as much as that compensation is worth.
+    """
+    from cutforce.identification.fit import _problem  # the fit's own problem setup
+
+    assert fit.spec is not None
+    lo, hi = frf.band
+    cut = (hi / lo) ** BAND_SPLIT
+    out = []
+    for band in ((lo, hi / cut), (lo * cut, hi)):
+        sub = dataclasses.replace(frf, band=band)
+        try:
+            problem = _problem(sub, machine, fit.spec, fit.vector, "log")
+            p, _ = problem.solve(fit.vector, np.ones(fit.spec.size, dtype=bool), CANDIDATE_NFEV)
+        except (ValueError, np.linalg.LinAlgError):
+            continue  # too few bins left: no evidence either way
+        out.append(lumped_values(fit.spec, p, machine.screw_lead, machine.omega_cc))
+    return out
+
+
 def _structural(
     chosen: dict[str, float], alternatives: list[dict[str, float]]
 ) -> tuple[dict[str, float], np.ndarray]:
@@ -360,10 +418,11 @@ def _structural(
     return sigma, lag.T @ lag / lag.shape[0]
 
 
-def _spec(n_masses: int, table_index: int, n_extra: int, lag_order: int) -> ModelSpec:
+def _spec(n_masses: int, table_index: int, n_extra: int, lag_order: int,
+          free_current_loop: bool = False) -> ModelSpec:
     if n_masses == 2:
-        return dual_spec(n_extra, lag_order)
-    return chain_spec(n_masses, table_index, n_extra, lag_order)
+        return dual_spec(n_extra, lag_order, free_current_loop)
+    return chain_spec(n_masses, table_index, n_extra, lag_order, free_current_loop)
 
 
 def correlation_length(fit: FitResult) -> float:
@@ -400,7 +459,8 @@ def correlation_length(fit: FitResult) -> float:
     return float(np.mean(lengths)) if lengths else 1.0
 
 
-def _statistical(fit: FitResult, lead: float) -> tuple[dict[str, float], np.ndarray]:
+def _statistical(fit: FitResult, lead: float, omega_cc: float
+                 ) -> tuple[dict[str, float], np.ndarray]:
     """σ of the lumped quantities and covariance of (τ, T_a, T_b) from the fit's Jacobian.
 
     The covariance is scaled by :func:`correlation_length` of the residual.
@@ -414,7 +474,8 @@ def _statistical(fit: FitResult, lead: float) -> tuple[dict[str, float], np.ndar
         up, down = fit.vector.copy(), fit.vector.copy()
         up[i] += h
         down[i] -= h
-        vu, vd = lumped_values(fit.spec, up, lead), lumped_values(fit.spec, down, lead)
+        vu = lumped_values(fit.spec, up, lead, omega_cc)
+        vd = lumped_values(fit.spec, down, lead, omega_cc)
         grad[:, i] = [(vu[k] - vd[k]) / (2.0 * h) for k in LUMPED]
     full = grad @ cov @ grad.T
     sigma = {k: float(math.sqrt(max(full[i, i], 0.0))) for i, k in enumerate(LUMPED)}
@@ -423,7 +484,11 @@ def _statistical(fit: FitResult, lead: float) -> tuple[dict[str, float], np.ndar
 
 
 def select_model(
-    frf: FRF, machine: Machine, *, coherent_band: tuple[float, float] | None = None
+    frf: FRF,
+    machine: Machine,
+    *,
+    coherent_band: tuple[float, float] | None = None,
+    quick: bool = False,
 ) -> Identification:
     """Fit every candidate structure, choose by validation error, combine uncertainties.
 
@@ -435,6 +500,9 @@ def select_model(
         Catalog values.
     coherent_band : (float, float), optional
         The coherence band, recorded for the verdict (default ``frf.band``).
+    quick : bool
+        Only the three simplest structures, first-order lag (a first look: the timing
+        and the rigid-body band of the friction estimate).
 
     Returns
     -------
@@ -447,7 +515,7 @@ def select_model(
     """
     lead = machine.screw_lead
     features = find_features(frf, machine.omega_cc, n_pairs=1)
-    n_pairs = int(np.count_nonzero(features.rises >= STRICT_RISE_DB))
+    n_pairs = int(np.count_nonzero(_strict(features)))
     if n_pairs == 0:
         raise ValueError(
             f"no antiresonance/resonance pair of R·α_m/F_m rises {STRICT_RISE_DB:g} dB in the"
@@ -455,16 +523,20 @@ def select_model(
         )
     hold = _holdout(frf)
     candidates: list[Candidate] = []
-    for n_masses, table_index in _structures(n_pairs):
+    structures = _structures(n_pairs)
+    if quick:
+        structures = structures[:3]
+    for n_masses, table_index in structures:
         feats = _candidate_features(features, n_masses, frf.band[1])
         spec = _spec(n_masses, table_index, feats.n_extra, 1)
         candidates.append(_try(frf, machine, spec, feats, hold, lead))
     ranked = sorted((c.validation_error, i) for i, c in enumerate(candidates) if c.plausible)
-    for _, i in ranked[:2]:  # the best two structures with a second-order extra lag too
+    for _, i in ranked[: 0 if quick else 2]:  # the best two with the other lag models
         s = candidates[i].spec
         feats = _candidate_features(features, s.n_masses, frf.band[1])
-        spec = _spec(s.n_masses, s.table_index, feats.n_extra, 2)
-        candidates.append(_try(frf, machine, spec, feats, hold, lead))
+        for order, free in ((2, False), (1, True)):
+            spec = _spec(s.n_masses, s.table_index, feats.n_extra, order, free)
+            candidates.append(_try(frf, machine, spec, feats, hold, lead))
     ranked = sorted((c.validation_error, i) for i, c in enumerate(candidates) if c.plausible)
     if not ranked:
         notes = "; ".join(f"{c.label}: {c.note}" for c in candidates)
@@ -472,15 +544,18 @@ def select_model(
     best_error, chosen = ranked[0]
     best = candidates[chosen]
     assert best.fit is not None
-    fit = _refit(frf, machine, best)
+    fit = best.fit if quick else _refit(frf, machine, best)
     reason = (f"lowest validation error {best_error:.4g} on held-out bins among"
               f" {len(ranked)} plausible candidates")
     if len(ranked) > 1:
         reason += f" (next: {candidates[ranked[1][1]].label}, {ranked[1][0]:.4g})"
     equivalent = tuple(i for e, i in ranked if e <= (1.0 + EQUIVALENT_VALIDATION) * best_error)
-    lumped = lumped_values(fit.spec, fit.vector, lead)  # type: ignore[arg-type]
-    statistical, lag_cov = _statistical(fit, lead)
-    structural, dev_cov = _structural(lumped, [candidates[i].lumped for i in equivalent])
+    lumped = lumped_values(fit.spec, fit.vector, lead, machine.omega_cc)  # type: ignore[arg-type]
+    statistical, lag_cov = _statistical(fit, lead, machine.omega_cc)
+    alternatives = [candidates[i].lumped for i in equivalent]
+    if not quick:
+        alternatives += _band_refits(frf, machine, fit)
+    structural, dev_cov = _structural(lumped, alternatives)
     total = {k: math.hypot(statistical[k], structural[k]) for k in LUMPED}
     return Identification(
         fit=fit, candidates=tuple(candidates), chosen=chosen, reason=reason, lumped=lumped,
@@ -497,6 +572,7 @@ def identify_stage(
     coherence_threshold: float = DEFAULT_COHERENCE_THRESHOLD,
     segment_length: int | None = None,
     friction_compensation: bool = True,
+    sweep_band: tuple[float, float] | None = None,
 ) -> Identification:
     """Identify a stage from a sweep with model selection and total uncertainties.
 
@@ -513,6 +589,10 @@ def identify_stage(
         Identify twice: the first model gives the timing and the rigid-body band in which
         the sweep's Coulomb friction is estimated (:mod:`.sweep_friction`); the second
         identification runs on the sweep with that friction taken out of the current.
+    sweep_band : (float, float), optional
+        The frequency range the sweep was commanded over [Hz]; default the trace's
+        ``meta.extra`` ``f_start``/``f_stop`` when it records them, else
+        :func:`excited_band`. The fit never goes beyond the excited band.
 
     Returns
     -------
@@ -521,11 +601,18 @@ def identify_stage(
     frf = estimate_frf(trace, machine, segment_length=segment_length,
                        coherence_threshold=coherence_threshold)
     band = excited_band(trace, frf)
-    first = select_model(dataclasses.replace(frf, band=band), machine, coherent_band=frf.band)
+    extra = trace.meta.extra or {}
+    if sweep_band is None and "f_start" in extra and "f_stop" in extra:
+        sweep_band = (float(extra["f_start"]), float(extra["f_stop"]))
+    if sweep_band is not None:
+        band = (max(band[0], sweep_band[0]), min(band[1], sweep_band[1]))
     if not friction_compensation:
-        return first
+        return select_model(dataclasses.replace(frf, band=band), machine,
+                            coherent_band=frf.band)
+    first = select_model(dataclasses.replace(frf, band=band), machine, coherent_band=frf.band,
+                         quick=True)
     features = find_features(first.frf, machine.omega_cc)
-    anti = features.antiresonances[features.rises >= STRICT_RISE_DB]
+    anti = features.antiresonances[_strict(features)]
     rigid = (band[0], 0.4 * float(anti[0]))  # select_model found at least one pair
     stage = first.to_stage()
     friction = sweep_friction(trace, stage, rigid)

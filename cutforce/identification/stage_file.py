@@ -23,6 +23,7 @@ parameter ended on a bound)::
     table_damping = 596.0                   # N·s/m
 
     [lag]            # phase-lag compensation settings (paper Fig. 9)
+    omega_cc = 4000.0                       # optional (default: catalog): current loop
     omega_comp = 5891.0                     # rad/s
     comp_order = 1                          # optional (default 1): order of the extra lag
     comp_damping = 1.0                      # optional: ζ of a second-order extra lag
@@ -52,24 +53,35 @@ import os
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from cutforce.identification.result import FitResult, unit_of
+
+if TYPE_CHECKING:
+    from cutforce.identification.select import Identification
+    from cutforce.identification.verdict import Verdict
 from cutforce.io.atomic import atomic_write_text
 from cutforce.machine import CATALOG_TOLERANCE, Machine
 from cutforce.models.chain import Element, MultiMassChain, Spring
 from cutforce.stage import StageParameters
 
-__all__ = ["FORMAT", "StageFile", "load_stage", "read_stage_file", "save_stage"]
+__all__ = [
+    "FORMAT",
+    "StageFile",
+    "load_stage",
+    "read_stage_file",
+    "save_identification",
+    "save_stage",
+]
 
 FORMAT = "cutforce-stage"
 VERSION = 1
 
 _STAGE_KEYS = ("motor_inertia", "table_mass", "stiffness", "motor_damping", "table_damping")
-_LAG_KEYS = ("omega_comp", "comp_order", "comp_damping", "current_dead_time", "motor_dead_time",
-             "table_dead_time")
+_LAG_KEYS = ("omega_cc", "omega_comp", "comp_order", "comp_damping", "current_dead_time",
+             "motor_dead_time", "table_dead_time")
 _UNIT_COMMENTS = {
     "torque_constant": "N·m/A",
     "screw_lead": "m/rev",
@@ -82,6 +94,7 @@ _UNIT_COMMENTS = {
     "stiffness": "N/m",
     "motor_damping": "N·m·s/rad",
     "table_damping": "N·s/m",
+    "omega_cc": "rad/s, the current loop the observers model (identified or catalog)",
     "omega_comp": "rad/s",
     "comp_order": "1: ω/(s+ω), 2: ω²/(s²+2ζωs+ω²)",
     "comp_damping": "ζ of a second-order extra lag",
@@ -113,6 +126,7 @@ class _Stage(_Strict):
 
 
 class _Lag(_Strict):
+    omega_cc: float | None = Field(default=None, gt=0)
     omega_comp: float = Field(default=math.inf, gt=0)
     comp_order: int = Field(default=1, ge=1, le=2)
     comp_damping: float = Field(default=1.0, gt=0, allow_inf_nan=False)
@@ -218,7 +232,8 @@ def _table(name: str, values: dict[str, Any], comment: str = "") -> list[str]:
     return lines
 
 
-def _document(result: FitResult, source: str, extra: dict[str, Any]) -> str:
+def _document(result: FitResult, source: str, extra: dict[str, Any],
+              uncertainties: dict[str, float] | None = None) -> str:
     stage = result.to_stage(source)
     values = stage.to_dict()
     unc = result.uncertainties
@@ -227,6 +242,8 @@ def _document(result: FitResult, source: str, extra: dict[str, Any]) -> str:
         masses = [f"mass_{i}" for i in range(1, result.n_masses)]
         unc["table_mass"] = math.sqrt(sum(unc[m] ** 2 for m in masses))  # independent parts
         unc["stiffness"] = unc["stiffness_1"]
+    if uncertainties:
+        unc = {**unc, **uncertainties}
     ident: dict[str, Any] = {
         "model": result.model,
         "n_masses": result.n_masses,
@@ -256,7 +273,7 @@ def _document(result: FitResult, source: str, extra: dict[str, Any]) -> str:
     lines += _table(
         "uncertainty",
         {k: float(unc.get(k, 0.0 if k == "current_dead_time" else math.nan))
-         for k in _STAGE_KEYS + _LAG_KEYS if k != "comp_order"},
+         for k in _STAGE_KEYS + _LAG_KEYS if k not in ("comp_order", "omega_cc")},
         "one standard deviation; nan: on a bound",
     )
     lines += _table("identification", ident)
@@ -270,6 +287,7 @@ def save_stage(
     path: str | os.PathLike[str],
     *,
     source: str = "",
+    uncertainties: dict[str, float] | None = None,
     **extra: Any,
 ) -> Path:
     """Write the stage file of an identification, atomically.
@@ -283,6 +301,9 @@ def save_stage(
         new one is complete.
     source : str
         Provenance text for ``source`` (default: the model).
+    uncertainties : dict of str to float, optional
+        One standard deviation to write for some ``[stage]``/``[lag]`` keys instead of the
+        fit's statistical ones (the totals of a model selection).
     **extra
         Further scalar facts for ``[identification]`` (e.g. ``sweep="sweep.parquet"``).
 
@@ -291,7 +312,7 @@ def save_stage(
     Path
     """
     path = Path(path)
-    text = _document(result, source, extra)
+    text = _document(result, source, extra, uncertainties)
     atomic_write_text(path, text)
     return path
 
@@ -378,14 +399,16 @@ def read_stage_file(
     catalog = doc.catalog.model_dump()
     if machine is not None:
         check_catalog(catalog, machine, str(path))
+    lag = doc.lag.model_dump()
+    omega_cc = lag.pop("omega_cc")  # identified when the fit freed it, else the catalog's
     try:
         stage = StageParameters(
             torque_constant=doc.catalog.torque_constant,
             screw_lead=doc.catalog.screw_lead,
-            omega_cc=doc.catalog.current_loop_bandwidth,
+            omega_cc=doc.catalog.current_loop_bandwidth if omega_cc is None else omega_cc,
             source=doc.source or str(path),
             **doc.stage.model_dump(),
-            **doc.lag.model_dump(),
+            **lag,
         )
     except ValueError as exc:
         raise ValueError(f"{path}: {exc}") from None
@@ -415,3 +438,64 @@ def load_stage(path: str | os.PathLike[str], machine: Machine | None = None) -> 
     if document.identification.get("model") != "chain":
         return document.stage
     return document.stage.replace(chain=document.chain())
+
+
+def save_identification(
+    identification: Identification,
+    path: str | os.PathLike[str],
+    *,
+    verdict: Verdict | None = None,
+    source: str = "",
+    **extra: Any,
+) -> Path:
+    """Write the stage file of a model selection, with its total uncertainties and verdict.
+
+    ``[uncertainty]`` carries the total σ (statistical and model structure) of J_r, M_t,
+    ω_comp and the dead times; ``[identification]`` adds the chosen model and why, the
+    candidates and their validation errors, the correlation of the extra lag with each
+    dead time and the verdict's warnings. Readers of version 1 load it unchanged.
+
+    Parameters
+    ----------
+    identification : Identification
+        From :func:`~cutforce.identification.select.identify_stage`.
+    path : str or path-like
+        Target file.
+    verdict : Verdict, optional
+        Its warnings are recorded.
+    source : str
+        Provenance text.
+    **extra
+        Further scalar facts for ``[identification]``.
+
+    Returns
+    -------
+    Path
+    """
+    ident = identification
+    sigma = ident.uncertainties
+    tau = ident.lumped["lag_time_constant"]
+    omega = ident.fit.parameters["omega_comp"]
+    unc = {k: sigma[k] for k in ("motor_inertia", "table_mass", "motor_dead_time",
+                                 "table_dead_time")}
+    unc["omega_comp"] = omega * sigma["lag_time_constant"] / tau if tau > 0 else math.nan
+    facts: dict[str, Any] = {
+        "model_label": ident.fit.spec.label() if ident.fit.spec is not None else "",
+        "model_reason": ident.reason,
+        "candidates": [c.label for c in ident.candidates],
+        "validation_errors": [float(c.validation_error) for c in ident.candidates],
+        "lag_time_constant": tau,
+        "lag_time_constant_uncertainty": sigma["lag_time_constant"],
+        "correlation_lag_motor_dead_time": ident.correlation("lag_time_constant",
+                                                             "motor_dead_time"),
+        "correlation_lag_table_dead_time": ident.correlation("lag_time_constant",
+                                                             "table_dead_time"),
+        "excited_band": [float(b) for b in ident.frf.band],
+        "coherent_band": [float(b) for b in ident.coherent_band],
+    }
+    if ident.friction is not None:
+        facts["sweep_coulomb_friction"] = ident.friction.coulomb
+    if verdict is not None:
+        facts["warnings"] = [f"[{w.code}] {w.message}" for w in verdict.warnings]
+        facts["chain_complete"] = verdict.chain_complete
+    return save_stage(ident.fit, path, source=source, uncertainties=unc, **facts, **extra)

@@ -5,8 +5,8 @@ user runs on a new machine, with nothing but the logs and the catalog:
 
 1. a simulated sweep → :func:`~cutforce.identification.select.identify_stage` (model chosen
    by validation, total uncertainties) → optionally
-   :func:`~cutforce.identification.calibration.calibrate_observer` in the band of the
-   member's tooth-pass frequencies;
+   :func:`~cutforce.identification.calibration.calibrate_observer`: MEDOB's model chosen
+   among the equivalent ones by its force-free output in the member's tooth-pass band;
 2. per spindle speed (tooth pass at 0.35, 0.8, 1.0 and 1.4 times the first resonance:
    below, near, at, above): five idling runs → a friction map per estimator (runs 1–2
    discarded) → the cut → MEDOB and Kalman on ``trace.without_truth()``;
@@ -19,9 +19,10 @@ user runs on a new machine, with nothing but the logs and the catalog:
    dynamometer also through the observer's own low-pass (the default of
    :func:`~cutforce.evaluation.error_std`).
 
-The Kalman observer runs on the identified chain; when the identification's model leaves
-modes of the band to higher-mode factors (the chain misses them) it falls back to MEDOB
-(recorded as such). Members run as independent tasks (:func:`cutforce.batch.map_tasks`).
+The Kalman observer runs on the identified chain; per speed it falls back to MEDOB where
+MEDOB's output on the force-free sweep around the tooth pass is smaller (the chain then
+misses something there; recorded as such). Members run as independent tasks
+(:func:`cutforce.batch.map_tasks`).
 """
 
 from __future__ import annotations
@@ -38,11 +39,11 @@ import numpy as np
 
 from cutforce.evaluation import error_std
 from cutforce.friction.map import FrictionMap
-from cutforce.identification.calibration import calibrate_observer
+from cutforce.identification.calibration import calibrate_observer, choose_observer
 from cutforce.identification.select import LUMPED, identify_stage
 from cutforce.observers import make_observer
 from cutforce.simulation import StageConfig, load_preset, simulate
-from cutforce.simulation.family import TOOTH_PASS_RATIOS, family_name
+from cutforce.simulation.family import family_name
 from cutforce.stage import StageParameters
 from cutforce.studies.design import (
     DEFAULT_DESIGN,
@@ -139,11 +140,12 @@ class MemberRecord:
         Identified lumped values, their total 1σ, and the true values (:data:`LUMPED`).
     correlation : dict of str to float
         ``tau_motor``, ``tau_table``: correlation of τ with T_a and T_b.
-    calibration : dict of str to float
-        Calibrated J_r, M_t, τ, T_a, T_b and the force-free residual before/after (empty
-        without calibration).
-    kalman_fallback : bool
-        Whether the identified chain misses modes of the band (Kalman fell back to MEDOB).
+    calibration : dict
+        The candidate the calibration chose, its and the identified model's force-free
+        error, and its J_r, M_t, T_a, T_b (empty without calibration).
+    chain_complete : bool
+        False when the identified model leaves modes of the band to higher-mode factors
+        (the Kalman observer's chain misses them).
     seconds : float
         Wall-clock time of the member [s].
     """
@@ -157,8 +159,8 @@ class MemberRecord:
     uncertainties: dict[str, float]
     truth: dict[str, float]
     correlation: dict[str, float]
-    calibration: dict[str, float]
-    kalman_fallback: bool
+    calibration: dict[str, Any]
+    chain_complete: bool
     seconds: float
 
     def covered(self, k: float = 2.0) -> dict[str, bool]:
@@ -187,6 +189,8 @@ class RobustnessResult:
         Full-engagement time per cut [s].
     fractional_delay, calibrate : bool
         The estimator options of the study.
+    failures : tuple of str
+        Members whose chain failed, with the error (counted against every target).
     elapsed : float
         Wall-clock time [s] (informational).
     """
@@ -197,6 +201,7 @@ class RobustnessResult:
     cut_duration: float
     fractional_delay: bool
     calibrate: bool
+    failures: tuple[str, ...] = ()
     elapsed: float = field(default=0.0, compare=False)
 
     def errors(self, method: str, which: str = "identified") -> np.ndarray:
@@ -234,7 +239,7 @@ class RobustnessResult:
             "medob_ratio_max": med["max"],
             "medob_cases_within": float(np.mean(ok_medob)),
             "medob_median_met": med["median"] <= 1.2,
-            "medob_worst_met": bool(all(ok_medob)),
+            "medob_worst_met": bool(all(ok_medob)) and not self.failures,
             "kalman_minus_medob_max": float(excess.max()),
             "kalman_minus_medob_median": float(np.median(excess)),
             "kalman_never_worse_met": bool(excess.max() <= 0.2),
@@ -242,6 +247,7 @@ class RobustnessResult:
                                              < np.median(self.errors("medob"))),
             "coverage_2sigma": cov["all"],
             "coverage_met": cov["all"] >= 0.9,
+            "failed_members": len(self.failures),
         }
 
     def to_records(self) -> list[dict[str, Any]]:
@@ -263,12 +269,39 @@ class _Job:
     kalman_fallback: bool
 
 
-def _score(method: str, stage: StageParameters, idle: list, cut, machine, job: _Job,
-           cutoff: float) -> float:
+#: Design bandwidths [Hz] the Kalman observer tries in turn: above the mode of a structure
+#: beyond the table the force is invisible to the encoders and the default is out of reach.
+KALMAN_BANDWIDTHS = (2000.0, 1400.0, 1000.0, 700.0)
+
+
+def _kalman_cutoff(stage: StageParameters, machine, job: _Job) -> float:
+    """Return the highest of :data:`KALMAN_BANDWIDTHS` the Kalman design reaches."""
+    from cutforce.observers.kalman import KalmanObserver
+
+    options = {**encoder_options("kalman", machine), "fractional_delay": job.fractional_delay}
+    for cutoff in KALMAN_BANDWIDTHS:
+        try:
+            KalmanObserver(stage, chain=stage.chain, cutoff=cutoff,
+                           sample_period=machine.signals.sample_period or 50e-6, **options)
+        except ValueError:
+            continue
+        return cutoff
+    raise ValueError(f"no Kalman design bandwidth in {KALMAN_BANDWIDTHS} Hz is reachable")
+
+
+def _options(method: str, stage: StageParameters, machine, job: _Job) -> dict[str, Any]:
+    """Observer options of one estimator in the study (without friction map and period)."""
     options = {**job.design.observer_options(), **encoder_options(method, machine),
                "fractional_delay": job.fractional_delay}
     if method == "kalman":
         options["chain"] = stage.chain
+        options["cutoff"] = _kalman_cutoff(stage, machine, job)
+    return options
+
+
+def _score(method: str, stage: StageParameters, idle: list, cut, machine, job: _Job,
+           cutoff: float) -> float:
+    options = _options(method, stage, machine, job)
     fmap = FrictionMap.from_idle_runs(idle, stage, discard=DISCARD_RUNS, method=method,
                                       **job.design.friction_options(), **options)
     observed = cut.without_truth()
@@ -276,6 +309,19 @@ def _score(method: str, stage: StageParameters, idle: list, cut, machine, job: _
                              **options)
     return error_std(observer.estimate(observed), tuple(cut.meta.extra["cut_window"]),
                      cutoff=cutoff)
+
+
+def _kalman_choice(job: _Job, sweep, stages: dict[str, StageParameters], machine,
+                   band: tuple[float, float], chain_complete: bool) -> str:
+    """Which estimator the Kalman case runs: itself, or MEDOB as its fall-back."""
+    if job.kalman_fallback == "none":
+        return "kalman"
+    if job.kalman_fallback == "chain":
+        return "kalman" if chain_complete else "medob"
+    observers = {m: make_observer(m, stages[m], sample_period=sweep.sample_period,
+                                  **_options(m, stages[m], machine, job))
+                 for m in ("kalman", "medob")}
+    return choose_observer(observers, sweep, band)[0]
 
 
 def _seed(seed: int, index: int, spindle_speed: float, run: int) -> int:
@@ -302,16 +348,18 @@ def _run_member(job: _Job) -> tuple[MemberRecord, list[RobustnessRecord]]:
     medob_stage = stage
     calibration: dict[str, float] = {}
     if job.calibrate:
-        cal = calibrate_observer(sweep, stage, _band(config))
+        cal = calibrate_observer(sweep, ident, _band(config))
         medob_stage = cal.stage
-        tau = 1.0 / cal.stage.omega_comp if math.isfinite(cal.stage.omega_comp) else 0.0
         calibration = {
+            "chosen": ident.candidates[cal.chosen].label,
+            "force_free_error": cal.errors[cal.chosen],
+            "identified_force_free_error": cal.identified_error,
             "motor_inertia": cal.stage.motor_inertia, "table_mass": cal.stage.table_mass,
-            "lag_time_constant": tau, "motor_dead_time": cal.stage.motor_dead_time,
+            "motor_dead_time": cal.stage.motor_dead_time,
             "table_dead_time": cal.stage.table_dead_time,
-            "residual_before": cal.residual_before, "residual_after": cal.residual_after,
         }
-    fallback = job.kalman_fallback and ident.fit.spec is not None and ident.fit.spec.n_extra > 0
+    chain_complete = ident.fit.spec is None or ident.fit.spec.n_extra == 0
+    stages = {"medob": medob_stage, "kalman": stage}
     reference = reference_stage(config)
     f1 = float(config.plant.chain().resonance_frequencies()[0])
     records = []
@@ -325,16 +373,16 @@ def _run_member(job: _Job) -> tuple[MemberRecord, list[RobustnessRecord]]:
         cutoff = comparison_cutoff(tooth)
         errors: dict[str, float] = {}
         for method in job.methods:
-            own = medob_stage if method == "medob" else stage
-            errors[method] = _score(method, own, idle, cut, machine, job, cutoff)
+            errors[method] = _score(method, stages[method], idle, cut, machine, job, cutoff)
             ref = _score(method, reference, idle, cut, machine, job, cutoff)
             used, unguarded = method, math.nan
             if method == "kalman":
                 unguarded = errors[method]
-                if fallback:
-                    used = "medob"
-                    errors[method] = errors.get("medob", _score("medob", medob_stage, idle, cut,
-                                                                machine, job, cutoff))
+                used = _kalman_choice(job, sweep, stages, machine, (0.7 * tooth, cutoff),
+                                      chain_complete)
+                if used == "medob":
+                    errors[method] = (errors["medob"] if "medob" in errors else _score(
+                        "medob", medob_stage, idle, cut, machine, job, cutoff))
             records.append(RobustnessRecord(
                 job.member, f1, float(speed), label, tooth, cutoff, method, used,
                 errors[method], ref, unguarded,
@@ -354,7 +402,7 @@ def _run_member(job: _Job) -> tuple[MemberRecord, list[RobustnessRecord]]:
             "tau_table": ident.correlation("lag_time_constant", "table_dead_time"),
         },
         calibration=calibration,
-        kalman_fallback=fallback,
+        chain_complete=chain_complete,
         seconds=time.perf_counter() - t_start,
     )
     return member, records
@@ -391,7 +439,7 @@ def robustness_study(
     design: EstimatorDesign = DEFAULT_DESIGN,
     fractional_delay: bool = False,
     calibrate: bool = True,
-    kalman_fallback: bool = True,
+    kalman_fallback: str = "output",
     first_member: int = 0,
     serial: bool = False,
     scheduler: str | None = None,
@@ -415,8 +463,11 @@ def robustness_study(
         Fractional dead times in every estimator (identified and reference alike).
     calibrate : bool
         Calibrate MEDOB on the force-free sweep in the member's tooth-pass band.
-    kalman_fallback : bool
-        Let Kalman fall back to MEDOB where the identified chain misses a mode.
+    kalman_fallback : {"output", "chain", "none"}
+        When the Kalman case runs MEDOB instead: per speed, where MEDOB's force-free output
+        on the sweep around the tooth pass is smaller
+        (:func:`~cutforce.identification.calibration.choose_observer`); where the identified
+        chain misses modes of the band; never.
     first_member : int
         Index of the first member.
     serial, scheduler
@@ -434,20 +485,26 @@ def robustness_study(
         raise ValueError(f"n_stages must be >= 1, got {n_stages}")
     if not cut_duration > 0:
         raise ValueError(f"cut_duration must be positive, got {cut_duration}")
+    if kalman_fallback not in ("output", "chain", "none"):
+        raise ValueError(f"kalman_fallback must be 'output', 'chain' or 'none', got"
+                         f" {kalman_fallback!r}")
     unknown = sorted(set(methods) - set(ROBUSTNESS_METHODS))
     if unknown:
         raise ValueError(f"unknown methods {unknown}; choose from {list(ROBUSTNESS_METHODS)}")
     t_start = time.perf_counter()
     jobs = [
         _Job(family_name(seed, k), seed, float(cut_duration), tuple(methods), design,
-             bool(fractional_delay), bool(calibrate), bool(kalman_fallback))
+             bool(fractional_delay), bool(calibrate), kalman_fallback)
         for k in range(first_member, first_member + n_stages)
     ]
     with _one_blas_thread_per_worker():
-        outcomes = map_tasks(_run_member, jobs, scheduler, serial=serial, progress=progress)
-    members = tuple(m for m, _ in outcomes)
-    records = tuple(r for _, recs in outcomes for r in recs)
-    assert len(TOOTH_PASS_RATIOS) == len(SPEED_LABELS)
+        outcomes = map_tasks(_run_member, jobs, scheduler, serial=serial, progress=progress,
+                             return_exceptions=True)
+    done = [o for o in outcomes if not isinstance(o, BaseException)]
+    failures = tuple(f"{job.member}: {type(o).__name__}: {o}" for job, o in
+                     zip(jobs, outcomes, strict=True) if isinstance(o, BaseException))
+    members = tuple(m for m, _ in done)
+    records = tuple(r for _, recs in done for r in recs)
     return RobustnessResult(records, members, seed, float(cut_duration),
-                            bool(fractional_delay), bool(calibrate),
+                            bool(fractional_delay), bool(calibrate), failures,
                             elapsed=time.perf_counter() - t_start)

@@ -1,0 +1,219 @@
+"""What an identification can and cannot vouch for: the verdict ``cutforce identify`` prints.
+
+:func:`verdict` reads an :class:`~cutforce.identification.select.Identification` and
+reports
+
+* the residual per octave band of the chosen model (:class:`~.result.ResidualBand`);
+* the model chosen and why, with every candidate's validation error;
+* warnings, each with a code a program can test:
+
+  ``unexplained-mode``
+      a pair of the measured FRF that no fitted mode (mechanics or higher-mode factor)
+      matches within :data:`MODE_MATCH`, or an octave whose misfit exceeds
+      :data:`MISFIT_DB` / :data:`MISFIT_DEG` (a mode the model does not describe);
+  ``chain-misses-modes``
+      the model leaves modes of the band to higher-mode factors: the chain the Kalman
+      observer uses lacks them (it should fall back to MEDOB's quality);
+  ``low-coherence``
+      parts of the excited band where the coherence stays below the threshold;
+  ``lag-dead-time``
+      the extra lag and a dead time are correlated beyond :data:`MAX_LAG_CORRELATION`:
+      the sweep cannot separate them (the estimate's timing is uncertain by their σ);
+  ``ambiguous-model``
+      equivalent models (similar validation error) disagree on J_r or M_t by more than
+      :data:`AMBIGUOUS_SPREAD` (the structure uncertainty is in the σ);
+  ``tooth-pass-resonance``
+      a resonance within :data:`TOOTH_PASS_MARGIN` of the expected tooth-pass range
+      (when one is given): cutting there excites the stage, and MEDOB's error grows with
+      every mode its two inertias do not hold.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.ndimage
+
+from cutforce.identification.result import ResidualBand
+from cutforce.identification.select import STRICT_RISE_DB, Identification
+
+__all__ = [
+    "AMBIGUOUS_SPREAD",
+    "MAX_LAG_CORRELATION",
+    "MISFIT_DB",
+    "MISFIT_DEG",
+    "MODE_MATCH",
+    "TOOTH_PASS_MARGIN",
+    "Verdict",
+    "VerdictWarning",
+    "verdict",
+]
+
+#: Relative distance within which a fitted resonance explains a measured one.
+MODE_MATCH = 0.05
+#: Octave misfit above which a band is flagged [dB RMS] and [deg RMS].
+MISFIT_DB = 1.5
+MISFIT_DEG = 10.0
+#: |correlation| of τ with a dead time above which the two are poorly separated.
+MAX_LAG_CORRELATION = 0.9
+#: Relative spread of J_r or M_t over equivalent models that makes the choice ambiguous.
+AMBIGUOUS_SPREAD = 0.05
+#: A resonance within this factor of the tooth-pass range is near it.
+TOOTH_PASS_MARGIN = 1.25
+
+
+@dataclass(frozen=True)
+class VerdictWarning:
+    """One warning of a verdict: a stable ``code`` and a sentence for the user."""
+
+    code: str
+    message: str
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """The verdict on one identification.
+
+    Parameters
+    ----------
+    model : str
+        The chosen model's label.
+    reason : str
+        Why it was chosen.
+    candidates : tuple of (str, float, bool)
+        Label, validation error and plausibility of every candidate.
+    bands : tuple of ResidualBand
+        Misfit per octave of the band, then over the whole band.
+    warnings : tuple of VerdictWarning
+        See the module docstring.
+    chain_complete : bool
+        False when the chain leaves modes of the band to higher-mode factors.
+    """
+
+    model: str
+    reason: str
+    candidates: tuple[tuple[str, float, bool], ...]
+    bands: tuple[ResidualBand, ...]
+    warnings: tuple[VerdictWarning, ...] = field(default_factory=tuple)
+    chain_complete: bool = True
+
+    def codes(self) -> tuple[str, ...]:
+        """Return the warnings' codes."""
+        return tuple(w.code for w in self.warnings)
+
+    def lines(self) -> list[str]:
+        """Plain-text report: model and reason, candidates, residual per band, warnings."""
+        out = [f"model: {self.model} — {self.reason}"]
+        for label, error, plausible in self.candidates:
+            mark = "" if plausible else "  (implausible)"
+            out.append(f"  candidate {label}: validation error {error:.4g}{mark}")
+        out.append("residual per octave (table dB/deg, motor dB/deg):")
+        for k, b in enumerate(self.bands):
+            where = "all" if k == len(self.bands) - 1 else f"{b.f_low:.4g}–{b.f_high:.4g} Hz"
+            out.append(f"  {where}: {b.table_db:.2f}/{b.table_deg:.1f}  "
+                       f"{b.motor_db:.2f}/{b.motor_deg:.1f}")
+        out += [f"warning [{w.code}]: {w.message}" for w in self.warnings]
+        return out
+
+
+def _unexplained(ident: Identification) -> list[VerdictWarning]:
+    from cutforce.identification.features import find_features
+
+    fit = ident.fit
+    features = find_features(ident.frf, fit.machine.omega_cc)
+    out = []
+    for r in features.resonances[features.rises >= STRICT_RISE_DB]:
+        if not np.any(np.abs(fit.resonances / r - 1.0) <= MODE_MATCH):
+            out.append(VerdictWarning("unexplained-mode",
+                               f"the FRF shows a resonance at {r:.4g} Hz that no fitted mode"
+                               " explains"))
+    for b in fit.bands[:-1]:
+        worst_db, worst_deg = max(b.table_db, b.motor_db), max(b.table_deg, b.motor_deg)
+        if worst_db > MISFIT_DB or worst_deg > MISFIT_DEG:
+            out.append(VerdictWarning("unexplained-mode",
+                               f"misfit {worst_db:.2g} dB / {worst_deg:.2g}° RMS in"
+                               f" {b.f_low:.4g}–{b.f_high:.4g} Hz: the model misses something"
+                               " there (a mode, friction, noise)"))
+    return out
+
+
+def _coherence(ident: Identification) -> list[VerdictWarning]:
+    frf = ident.frf
+    sel = frf.in_band
+    smooth = scipy.ndimage.median_filter(frf.coherence, size=5, mode="nearest")
+    low = sel & (smooth < frf.coherence_threshold)
+    if not low.any():
+        return []
+    f = frf.frequency
+    edges = np.flatnonzero(np.diff(np.r_[0, low.astype(np.int8), 0]))
+    spans = [f"{f[a]:.4g}–{f[b - 1]:.4g} Hz" for a, b in zip(edges[::2], edges[1::2],
+                                                               strict=True) if b - a >= 3]
+    share = np.count_nonzero(low) / np.count_nonzero(sel)
+    if not spans:
+        return []
+    return [VerdictWarning("low-coherence",
+                    f"coherence below {frf.coherence_threshold:g} on {100 * share:.0f} % of the"
+                    f" band ({', '.join(spans[:6])}{', …' if len(spans) > 6 else ''}): those"
+                    " bins weigh little; more excitation or a longer sweep would help")]
+
+
+def verdict(
+    ident: Identification, tooth_pass_range: tuple[float, float] | None = None
+) -> Verdict:
+    """Judge an identification (module docstring).
+
+    Parameters
+    ----------
+    ident : Identification
+        From :func:`~cutforce.identification.select.identify_stage`.
+    tooth_pass_range : (float, float), optional
+        Expected tooth-pass frequencies [Hz] (spindle speed × flutes / 60 over the speeds
+        the machine will cut at).
+
+    Returns
+    -------
+    Verdict
+    """
+    spec = ident.fit.spec
+    warnings = _unexplained(ident)
+    chain_complete = spec is None or spec.n_extra == 0
+    if not chain_complete:
+        warnings.append(VerdictWarning(
+            "chain-misses-modes",
+            f"{spec.n_extra} mode(s) of the band are higher-mode factors, not masses: the chain"
+            " the Kalman observer uses lacks them (use MEDOB's quality where it matters)"))
+    warnings += _coherence(ident)
+    for name, label in (("motor_dead_time", "T_a"), ("table_dead_time", "T_b")):
+        rho = ident.correlation("lag_time_constant", name)
+        if math.isfinite(rho) and abs(rho) > MAX_LAG_CORRELATION:
+            sigma = ident.uncertainties[name] * 1e6
+            warnings.append(VerdictWarning(
+                "lag-dead-time",
+                f"extra lag and {label} correlate ({rho:+.2f}): the sweep barely separates them;"
+                f" {label} = {ident.lumped[name] * 1e6:.0f} ± {sigma:.0f} µs"))
+    for name in ("motor_inertia", "table_mass"):
+        value, spread = ident.lumped[name], ident.structural[name]
+        if value > 0 and spread > AMBIGUOUS_SPREAD * value:
+            warnings.append(VerdictWarning(
+                "ambiguous-model",
+                f"equivalent models disagree on {name} by ±{100 * spread / value:.0f} %"
+                " (included in its uncertainty)"))
+    if tooth_pass_range is not None:
+        lo, hi = tooth_pass_range
+        near = [r for r in ident.fit.resonances
+                if lo / TOOTH_PASS_MARGIN <= r <= hi * TOOTH_PASS_MARGIN]
+        if near:
+            warnings.append(VerdictWarning(
+                "tooth-pass-resonance",
+                f"resonance(s) at {', '.join(f'{r:.4g}' for r in near)} Hz near the tooth-pass"
+                f" range {lo:.4g}–{hi:.4g} Hz: cutting there excites the stage"))
+    return Verdict(
+        model=spec.label() if spec is not None else ident.fit.model,
+        reason=ident.reason,
+        candidates=tuple((c.label, c.validation_error, c.plausible) for c in ident.candidates),
+        bands=ident.fit.bands,
+        warnings=tuple(warnings),
+        chain_complete=chain_complete,
+    )
