@@ -343,24 +343,26 @@ def fit_frf(
 
 
 def _lag_grid(problem: _Problem, p: np.ndarray) -> np.ndarray:
-    """Return the best start of (T_a, T_b) on a grid of 100 µs steps up to 2 ms (τ = 0).
+    """Return the best start of (T_a, T_b) on a grid of 100 µs steps up to 2 ms.
 
     A phase-slope start fails when the band away from the modes is two short stretches far
-    apart (a stage with modes across most of the band); the grid finds the right basin.
+    apart (a stage with modes across most of the band); the grid finds the right basin. The
+    motor and table residuals depend on one dead time each, so each is searched alone.
     """
     spec = problem.spec
-    ia, ib = spec.index("motor_dead_time"), spec.index("table_dead_time")
     grid = np.arange(0.0, 2.0e-3 + 1e-9, 100e-6)
-    best, best_cost = p, math.inf
-    for t_a in grid:
-        for t_b in grid:
-            q = p.copy()
-            q[ia], q[ib] = t_a, t_b
-            r = problem.residual(q)
-            cost = float(r @ r)
-            if cost < best_cost:
-                best, best_cost = q, cost
-    return best
+    q = p.copy()
+    ia, ib = spec.index("motor_dead_time"), spec.index("table_dead_time")
+    q[ia] = q[ib] = 0.0
+    mt, mm = spec.measured_response(q, problem.frequency, problem.sample_period,
+                                    problem.omega_cc)
+    shift = np.exp(-2j * math.pi * grid[:, None] * problem.frequency[None, :])
+    for index, model, measured, weight in ((ia, mm, problem.motor, problem.w_motor),
+                                           (ib, mt, problem.table, problem.w_table)):
+        e = np.log(model[None, :] * shift / measured[None, :])  # as the residual forms it
+        cost = np.sum(weight[None, :] ** 2 * (e.real**2 + e.imag**2), axis=1)
+        q[index] = grid[int(np.argmin(cost))]
+    return q
 
 
 def start_fit(

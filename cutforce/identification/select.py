@@ -13,7 +13,8 @@
    N − 1 > p; each with a first-order extra current lag and the catalog's ω_cc, and the two
    best also with a second-order extra lag, and with the current loop's ω_cc fitted.
 3. **Validation.** Each candidate is fitted with every fourth block of
-   :data:`HOLDOUT_BLOCK_BINS` bins held out; its validation error is the coherence- and
+   :data:`HOLDOUT_BLOCK_BINS` bins held out (and every other bin of the rest, for speed);
+   its validation error is the coherence- and
    log-frequency-weighted RMS of the complex log-ratio (model/measured) on the held-out
    bins. A fit whose table element (the one the linear encoder reads, with the workpiece)
    weighs less than :data:`MIN_TABLE_SHARE` of the rigid mass is rejected as unphysical.
@@ -273,12 +274,17 @@ def _holdout(frf: FRF) -> np.ndarray:
     return (k // HOLDOUT_BLOCK_BINS) % HOLDOUT_EVERY == HOLDOUT_EVERY // 2
 
 
-def _without(frf: FRF, mask: np.ndarray) -> FRF:
-    """Return the FRF with the bins in ``mask`` carrying no weight (coherence 0)."""
+def _training(frf: FRF, hold: np.ndarray) -> FRF:
+    """Return the FRF without the held-out bins, every other remaining bin (for speed).
+
+    The band's bins stay 2.4 Hz apart at the default resolution: enough to rank the
+    structures; the chosen one is refitted on every bin.
+    """
+    k = np.arange(frf.frequency.size)
+    keep = ~hold & (k % 2 == 0)
     return dataclasses.replace(
-        frf,
-        table_coherence=np.where(mask, 0.0, frf.table_coherence),
-        motor_coherence=np.where(mask, 0.0, frf.motor_coherence),
+        frf, frequency=frf.frequency[keep], table=frf.table[keep], motor=frf.motor[keep],
+        table_coherence=frf.table_coherence[keep], motor_coherence=frf.motor_coherence[keep],
     )
 
 
@@ -342,7 +348,7 @@ def _plausibility(spec: ModelSpec, vector: np.ndarray) -> str:
 
 def _try(frf: FRF, machine: Machine, spec: ModelSpec, features: Features,
          hold: np.ndarray, lead: float) -> Candidate:
-    train = _without(frf, hold)
+    train = _training(frf, hold)
     try:
         problem, p = start_fit(train, machine, spec, features, max_nfev=CANDIDATE_NFEV,
                                lag_grid=True)
