@@ -6,9 +6,9 @@
    is within :data:`EXCITATION_DB` of its level; the coherence band of :func:`estimate_frf`
    is kept only as a warning), every bin weighted by its coherence as in :mod:`.fit`.
 2. **Candidates.** Every chain the sweep can support: N = 2 … min(5, max(3, p + 1)) masses
-   for the p antiresonance/resonance pairs that rise at least :data:`STRICT_RISE_DB` (noise
-   and notch ripples make smaller ones; at most the :data:`MAX_PAIRS` most prominent), the
-   linear encoder on any element after the motor,
+   for the p antiresonance/resonance pairs that rise at least :data:`STRICT_RISE_DB`, or
+   1 dB where the FRF is coherent (noise and notch ripples make small ones; at most the
+   :data:`MAX_PAIRS` most prominent), the linear encoder on any element after the motor,
    the pairs the mechanics does not hold as higher-mode factors, a mode above the band when
    N − 1 > p; each with a first-order extra current lag and the catalog's ω_cc, and the two
    best also with a second-order extra lag, and with the current loop's ω_cc fitted.
@@ -18,7 +18,12 @@
    log-frequency-weighted RMS of the complex log-ratio (model/measured) on the held-out
    bins. A fit whose table element (the one the linear encoder reads, with the workpiece)
    weighs less than :data:`MIN_TABLE_SHARE` of the rigid mass is rejected as unphysical.
-   The model with the lowest validation error is chosen and refitted on every bin.
+   Among the models whose validation error is within :data:`EQUIVALENT_VALIDATION` of the
+   lowest (the held-out bins cannot tell them apart), the one with the fewest higher-mode
+   factors is chosen and refitted on every bin
+   (a factor reproduces a chain's FRF exactly, so the FRF cannot prefer the chain; the
+   observers need the modes as masses: a dual inertia with factors lumps the first modes
+   into a wrong inertia split).
 4. **Uncertainty.** Per lumped quantity the observers use (J_r, M_t, M_t + J_r/R², the
    extra lag's low-frequency delay τ, T_a, T_b): the statistical σ of the chosen fit
    (Jacobian, :mod:`.result`), its covariance scaled by the residual's correlation length
@@ -44,6 +49,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.ndimage
 import scipy.signal
 
 from cutforce.identification.features import Features, find_features
@@ -66,13 +72,15 @@ __all__ = [
     "identify_stage",
     "lumped_values",
     "select_model",
+    "significant_pairs",
 ]
 
 #: Bins per held-out block and the period of held-out blocks (every fourth: 25 %).
 HOLDOUT_BLOCK_BINS = 6
 HOLDOUT_EVERY = 4
-#: Candidates within this relative margin of the best validation error count as plausible
-#: alternatives for the model-structure uncertainty.
+#: Candidates within this relative margin of the best validation error are equivalent: the
+#: held-out bins cannot tell them apart (the relative standard error of a weighted RMS over
+#: a few dozen independent bins is 10–15 %). They share the choice and the structure σ.
 EQUIVALENT_VALIDATION = 0.25
 #: The chosen model is refitted on the band less this share (on a log scale) at its top,
 #: and at its bottom.
@@ -304,22 +312,32 @@ def _weighted_error(spec: ModelSpec, vector: np.ndarray, frf: FRF, mask: np.ndar
     return math.sqrt(float(np.sum(wt**2 * et) + np.sum(wm**2 * em)) / total)
 
 
-def _strict(features: Features) -> np.ndarray:
+def significant_pairs(features: Features, frf: FRF) -> np.ndarray:
     """Return the mask of the pairs that set the model order.
 
-    Rise ≥ :data:`STRICT_RISE_DB`, at most :data:`MAX_PAIRS` of them (the most prominent;
-    noise at a notch makes many small ones).
+    A pair counts if it rises :data:`STRICT_RISE_DB`, or at least the features' own
+    1 dB where the coherence (5-bin median) reaches the FRF's threshold at its dip and its
+    peak: small modes of a clean FRF are real, small ripples of a noisy one (a notch in the
+    sweep's current) are not. At most :data:`MAX_PAIRS` count, the most prominent.
     """
+    from cutforce.identification.features import MIN_RISE_DB
+
+    smooth = scipy.ndimage.median_filter(frf.coherence, size=5, mode="nearest")
+
+    def coherent(f: np.ndarray) -> np.ndarray:
+        return np.interp(f, frf.frequency, smooth) >= frf.coherence_threshold
+
     rises = features.rises
-    keep = rises >= STRICT_RISE_DB
+    clean = coherent(features.antiresonances) & coherent(features.resonances)
+    keep = (rises >= STRICT_RISE_DB) | ((rises >= MIN_RISE_DB) & clean)
     if np.count_nonzero(keep) > MAX_PAIRS:
         keep &= rises >= np.sort(rises[keep])[-MAX_PAIRS]
     return keep
 
 
-def _candidate_features(features: Features, n_masses: int, f_top: float) -> Features:
-    """Features holding the strict pairs, plus modes above the band for spare masses."""
-    keep = _strict(features)
+def _candidate_features(features: Features, keep: np.ndarray, n_masses: int,
+                        f_top: float) -> Features:
+    """Features holding the pairs in ``keep``, plus modes above the band for spare masses."""
     anti, res = features.antiresonances[keep], features.resonances[keep]
     rises = features.rises[keep]
     for k in range(n_masses - 1 - anti.size):  # a mode above the band per spare mass
@@ -521,7 +539,8 @@ def select_model(
     """
     lead = machine.screw_lead
     features = find_features(frf, machine.omega_cc, n_pairs=1)
-    n_pairs = int(np.count_nonzero(_strict(features)))
+    strict = significant_pairs(features, frf)
+    n_pairs = int(np.count_nonzero(strict))
     if n_pairs == 0:
         raise ValueError(
             f"no antiresonance/resonance pair of R·α_m/F_m rises {STRICT_RISE_DB:g} dB in the"
@@ -533,13 +552,13 @@ def select_model(
     if quick:
         structures = structures[:3]
     for n_masses, table_index in structures:
-        feats = _candidate_features(features, n_masses, frf.band[1])
+        feats = _candidate_features(features, strict, n_masses, frf.band[1])
         spec = _spec(n_masses, table_index, feats.n_extra, 1)
         candidates.append(_try(frf, machine, spec, feats, hold, lead))
     ranked = sorted((c.validation_error, i) for i, c in enumerate(candidates) if c.plausible)
     for _, i in ranked[: 0 if quick else 2]:  # the best two with the other lag models
         s = candidates[i].spec
-        feats = _candidate_features(features, s.n_masses, frf.band[1])
+        feats = _candidate_features(features, strict, s.n_masses, frf.band[1])
         for order, free in ((2, False), (1, True)):
             spec = _spec(s.n_masses, s.table_index, feats.n_extra, order, free)
             candidates.append(_try(frf, machine, spec, feats, hold, lead))
@@ -547,13 +566,22 @@ def select_model(
     if not ranked:
         notes = "; ".join(f"{c.label}: {c.note}" for c in candidates)
         raise ValueError(f"no plausible model fits the sweep ({notes})")
-    best_error, chosen = ranked[0]
+    best_error = ranked[0][0]
+    # FRF-equivalent models (a higher-mode factor is exact for a chain's FRF): among those
+    # as good as the best, the one that holds the modes as masses
+    tied = [(candidates[i].spec.n_extra, e, i) for e, i in ranked
+            if e <= (1.0 + EQUIVALENT_VALIDATION) * best_error]
+    _, chosen_error, chosen = min(tied)
     best = candidates[chosen]
     assert best.fit is not None
     fit = best.fit if quick else _refit(frf, machine, best)
-    reason = (f"lowest validation error {best_error:.4g} on held-out bins among"
+    reason = (f"validation error {chosen_error:.4g} on held-out bins, the lowest of"
               f" {len(ranked)} plausible candidates")
-    if len(ranked) > 1:
+    if chosen != ranked[0][1]:
+        reason = (f"validation error {chosen_error:.4g} on held-out bins, within"
+                  f" {100 * EQUIVALENT_VALIDATION:.0f} % of the lowest ({best_error:.4g},"
+                  f" {candidates[ranked[0][1]].label}) and with fewer modes as factors")
+    elif len(ranked) > 1:
         reason += f" (next: {candidates[ranked[1][1]].label}, {ranked[1][0]:.4g})"
     equivalent = tuple(i for e, i in ranked if e <= (1.0 + EQUIVALENT_VALIDATION) * best_error)
     lumped = lumped_values(fit.spec, fit.vector, lead, machine.omega_cc)  # type: ignore[arg-type]
@@ -618,7 +646,7 @@ def identify_stage(
     first = select_model(dataclasses.replace(frf, band=band), machine, coherent_band=frf.band,
                          quick=True)
     features = find_features(first.frf, machine.omega_cc)
-    anti = features.antiresonances[_strict(features)]
+    anti = features.antiresonances[significant_pairs(features, first.frf)]
     rigid = (band[0], 0.4 * float(anti[0]))  # select_model found at least one pair
     stage = first.to_stage()
     friction = sweep_friction(trace, stage, rigid)

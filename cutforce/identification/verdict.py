@@ -37,7 +37,7 @@ import numpy as np
 import scipy.ndimage
 
 from cutforce.identification.result import ResidualBand
-from cutforce.identification.select import STRICT_RISE_DB, Identification
+from cutforce.identification.select import Identification, significant_pairs
 
 __all__ = [
     "AMBIGUOUS_SPREAD",
@@ -124,7 +124,7 @@ def _unexplained(ident: Identification) -> list[VerdictWarning]:
     fit = ident.fit
     features = find_features(ident.frf, fit.machine.omega_cc)
     out = []
-    for r in features.resonances[features.rises >= STRICT_RISE_DB]:
+    for r in features.resonances[significant_pairs(features, ident.frf)]:
         if not np.any(np.abs(fit.resonances / r - 1.0) <= MODE_MATCH):
             out.append(VerdictWarning("unexplained-mode",
                                f"the FRF shows a resonance at {r:.4g} Hz that no fitted mode"
