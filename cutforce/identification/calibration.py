@@ -118,11 +118,12 @@ def _spectra(trace: Trace, screw_lead: float, band: tuple[float, float]) -> _Spe
 
 def current_model_response(stage: StageParameters, frequency: np.ndarray,
                            sample_period: float) -> np.ndarray:
-    """Return Ī/W of the observer's discrete current model, centred like Eq. (7)'s terms.
+    """Return Ī/W of the observer's discrete current model, as the kernel forms it.
 
     ``Ī[j] = r ξ[j−2] + g2 w[j−2] + g1 w[j−1]`` with ``ξ[k+1] = Φ ξ[k] + Γ w[k]``
-    (:class:`~cutforce.observers.lag.CurrentModel`), referred to the second difference's
-    centre j − 1.
+    (:class:`~cutforce.observers.lag.CurrentModel`): the same index j as the second
+    difference ``(x[j] − 2x[j−1] + x[j−2])/T²`` it is balanced against (both centred on
+    j − 1).
 
     Parameters
     ----------
@@ -146,7 +147,7 @@ def current_model_response(stage: StageParameters, frequency: np.ndarray,
         x = np.linalg.solve(z[:, None, None] * np.eye(k) - model.phi[:k, :k],
                             np.broadcast_to(model.gamma[:k, None], (z.size, k, 1)))[:, :, 0]
         state = x @ model.r[:k]
-    return (state + model.g2) / z + model.g1  # z⁻²(r ξ + g2) + g1 z⁻¹, times z
+    return ((state + model.g2) / z + model.g1) / z  # Ī/W = z⁻²(r Ξ/W + g2) + g1 z⁻¹
 
 
 def _error(spectra: _Spectra, stage: StageParameters) -> float:
