@@ -37,7 +37,8 @@ class StageParameters:
     table_damping : float
         C_t [N·s/m].
     omega_cc : float
-        Designed current-loop bandwidth [rad/s] (catalog).
+        Current-loop bandwidth [rad/s] the observers model: the catalog's design value, or
+        identified when identification fits the loop's own bandwidth.
     omega_comp : float
         Identified extra current-response lag [rad/s]; ``inf`` for none.
     comp_order : {1, 2}

@@ -15,8 +15,9 @@ dead times as advances onto the current's time base, and friction as nuisance te
 smoothed Coulomb signs of table and motor-side velocity and a viscous term, with
 non-negative coefficients fitted per candidate, so that Coulomb friction — which flips
 with the zero-mean sweep — is not counted as the observer's error.
-:func:`force_free_error` is the RMS of E relative to the thrust term over a band (each
-frequency counts alike, as a flat tooth-pass spectrum would).
+:func:`force_free_error` is the RMS of E over a band relative to the RMS of the thrust
+term (a per-bin ratio would let the few bins where a notch or an antiresonance leaves
+almost no thrust decide).
 
 What the observer's output can and cannot decide
     The force-free balance pins the *relative* timing of current, motor angle and table
@@ -151,18 +152,18 @@ def current_model_response(stage: StageParameters, frequency: np.ndarray,
 
 
 def _error(spectra: _Spectra, stage: StageParameters) -> float:
-    """RMS of E/thrust over the band, friction coefficients fitted (non-negative)."""
+    """RMS of E over the band relative to the thrust term's, friction fitted (≥ 0)."""
     r = stage.R
     om = 2.0 * math.pi * spectra.frequency
     adv_m = np.exp(1j * om * stage.motor_dead_time)
     adv_t = np.exp(1j * om * stage.table_dead_time)
     thrust = stage.torque_constant / r * current_model_response(
         stage, spectra.frequency, spectra.sample_period) * spectra.current
-    weight = 1.0 / np.maximum(np.abs(thrust), 1e-9 * np.max(np.abs(thrust)))
+    weight = 1.0 / np.sqrt(np.mean(np.abs(thrust) ** 2))  # relative to the band's thrust
     inertial = (stage.motor_inertia / r**2) * spectra.motor * adv_m + stage.table_mass * (
         spectra.table * adv_t)
     y = (thrust - inertial) * weight
-    cols = spectra.regressors * np.column_stack([adv_t, adv_m, adv_t]) * weight[:, None]
+    cols = spectra.regressors * np.column_stack([adv_t, adv_m, adv_t]) * weight
     a = np.vstack([cols.real, cols.imag])
     b = np.r_[y.real, y.imag]
     norm = np.linalg.norm(a, axis=0)
@@ -189,8 +190,8 @@ def force_free_error(
     Returns
     -------
     float
-        RMS over the band's bins of |E| / |(K_t/R) Ĥ W| (friction removed as far as its
-        regressors explain it).
+        RMS of E over the band's bins divided by that of (K_t/R) Ĥ W (friction removed as
+        far as its regressors explain it).
     """
     return _error(_spectra(trace, stage.screw_lead, band), stage)
 

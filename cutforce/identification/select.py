@@ -24,17 +24,16 @@
    (a factor reproduces a chain's FRF exactly, so the FRF cannot prefer the chain; the
    observers need the modes as masses: a dual inertia with factors lumps the first modes
    into a wrong inertia split).
-4. **Uncertainty.** Per lumped quantity the observers use (J_r, M_t, M_t + J_r/R², the
-   extra lag's low-frequency delay τ, T_a, T_b): the statistical σ of the chosen fit
-   (Jacobian, :mod:`.result`), its covariance scaled by the residual's correlation length
-   over frequency (:func:`correlation_length`: a misfit that is smooth over many bins is
-   model error, and carries fewer independent facts than bins), combined with the
-   model-structure spread — the RMS
-   deviation from the chosen value over every plausible candidate whose validation error
-   is within :data:`EQUIVALENT_VALIDATION` of the best (the data cannot tell them apart),
-   including the chosen model fitted without the held-out blocks, and over the chosen
-   model refitted on the band without its top and without its bottom (held-out bands,
-   :func:`_band_refits`: what the fit leans on at either end). τ, T_a and T_b get a full
+4. **Uncertainty** (:mod:`.uncertainty`). Per lumped quantity the observers use (J_r, M_t,
+   M_t + J_r/R², the extra lag's low-frequency delay τ, T_a, T_b): the statistical σ of the
+   chosen fit (Jacobian, :mod:`.result`), its covariance scaled by the residual's
+   correlation length over frequency (a misfit that is smooth over many bins is model
+   error, and carries fewer independent facts than bins), combined with the model-structure
+   spread — the RMS deviation from the chosen value over every plausible candidate whose
+   validation error is within :data:`EQUIVALENT_VALIDATION` of the best (the data cannot
+   tell them apart), including the chosen model fitted without the held-out blocks, and
+   over the chosen model refitted on the band without its top and without its bottom
+   (held-out bands: what the fit leans on at either end). τ, T_a and T_b get a full
    covariance the same way, hence their correlation.
 
 The lumping is :meth:`~cutforce.models.MultiMassChain.dual_inertia_split`: cut at the softest
@@ -58,6 +57,14 @@ from cutforce.identification.frf import DEFAULT_COHERENCE_THRESHOLD, FRF, estima
 from cutforce.identification.model import ModelSpec, chain_spec, dual_spec
 from cutforce.identification.result import FitResult, build_result
 from cutforce.identification.sweep_friction import SweepFriction, sweep_friction, without_friction
+from cutforce.identification.uncertainty import (
+    LAG,
+    LUMPED,
+    band_refits,
+    lumped_values,
+    statistical,
+    structural,
+)
 from cutforce.machine import Machine
 from cutforce.stage import StageParameters
 from cutforce.trace import Trace
@@ -67,7 +74,6 @@ __all__ = [
     "LUMPED",
     "Candidate",
     "Identification",
-    "correlation_length",
     "excited_band",
     "identify_stage",
     "lumped_values",
@@ -82,9 +88,6 @@ HOLDOUT_EVERY = 4
 #: held-out bins cannot tell them apart (the relative standard error of a weighted RMS over
 #: a few dozen independent bins is 10–15 %). They share the choice and the structure σ.
 EQUIVALENT_VALIDATION = 0.25
-#: The chosen model is refitted on the band less this share (on a log scale) at its top,
-#: and at its bottom.
-BAND_SPLIT = 0.25
 #: Least mass of the table element relative to the rigid mass for a plausible fit.
 MIN_TABLE_SHARE = 0.02
 #: Least rise from antiresonance to resonance [dB] of a pair that sets the model order, and
@@ -97,56 +100,6 @@ _GAP_RATIO = 1.6
 MAX_MASSES = 5
 #: Model evaluations allowed per candidate fit (steps 3 and 4 each; the refit twice that).
 CANDIDATE_NFEV = 30
-#: The lumped quantities with uncertainties, in report order.
-LUMPED = ("motor_inertia", "table_mass", "rigid_mass", "lag_time_constant",
-          "motor_dead_time", "table_dead_time")
-_LAG = ("lag_time_constant", "motor_dead_time", "table_dead_time")
-
-
-def lumped_values(
-    spec: ModelSpec, vector: np.ndarray, screw_lead: float, omega_cc: float = math.inf
-) -> dict[str, float]:
-    """Return the lumped quantities of a fitted vector (module docstring), SI.
-
-    Parameters
-    ----------
-    spec : ModelSpec
-        Layout of ``vector``.
-    vector : ndarray
-        Fitted parameters (table-equivalent units).
-    screw_lead : float
-        [m/rev].
-    omega_cc : float
-        The catalog's designed current-loop bandwidth [rad/s]: with a fitted current loop,
-        τ is the delay it and the extra lag add over the design, ``1/ω_cc,fit − 1/ω_cc +
-        τ_extra``.
-
-    Returns
-    -------
-    dict of str to float
-        The keys of :data:`LUMPED`.
-    """
-    r2 = (screw_lead / (2.0 * math.pi)) ** 2
-    mech = spec.mechanics(vector)
-    masses, springs = mech["masses"], mech["stiffnesses"]
-    cut = int(np.argmin(springs[: spec.table_index]))  # softest spring before the table
-    motor = float(np.sum(masses[: cut + 1])) * r2
-    table = float(np.sum(masses[cut + 1 :]))
-    tau, t_a, t_b = spec.lags(vector)
-    if spec.lag_order == 2 and tau > 0:
-        tau = 2.0 * spec.lag_damping(vector) * tau  # 2ζ/ω with τ = 1/ω
-    if spec.free_current_loop:
-        fitted = spec.current_loop(vector, omega_cc)
-        tau += (1.0 / fitted if math.isfinite(fitted) else 0.0) - (
-            1.0 / omega_cc if math.isfinite(omega_cc) else 0.0)
-    return {
-        "motor_inertia": motor,
-        "table_mass": table,
-        "rigid_mass": motor / r2 + table,
-        "lag_time_constant": float(tau),
-        "motor_dead_time": float(t_a),
-        "table_dead_time": float(t_b),
-    }
 
 
 @dataclass(frozen=True)
@@ -230,7 +183,7 @@ class Identification:
 
     def correlation(self, a: str, b: str) -> float:
         """Correlation of two of τ (``lag_time_constant``), T_a, T_b (NaN if undefined)."""
-        i, j = _LAG.index(a), _LAG.index(b)
+        i, j = LAG.index(a), LAG.index(b)
         c = self.lag_covariance
         den = math.sqrt(c[i, i] * c[j, j])
         return float(c[i, j] / den) if den > 0 else math.nan
@@ -399,112 +352,11 @@ def _refit(frf: FRF, machine: Machine, candidate: Candidate) -> FitResult:
     return build_result(problem, p, res, candidate.features, frf, machine)
 
 
-def _band_refits(frf: FRF, machine: Machine, fit: FitResult) -> list[dict[str, float]]:
-    """Lumped values of the chosen model refitted on the band less its top or bottom.
-
-    Each sub-band drops the share :data:`BAND_SPLIT` of the band (on a log-frequency
-    scale) at one end. Where the
-    model is right the values barely move; where it compensates something it does not
-    describe (friction at the bottom, the lag's roll-off or a mode above the band at the
-    top) they move by about as much as that compensation is worth.
-    """
-    from cutforce.identification.fit import _problem  # the fit's own problem setup
-
-    assert fit.spec is not None
-    lo, hi = frf.band
-    cut = (hi / lo) ** BAND_SPLIT
-    out = []
-    for band in ((lo, hi / cut), (lo * cut, hi)):
-        sub = dataclasses.replace(frf, band=band)
-        try:
-            problem = _problem(sub, machine, fit.spec, fit.vector, "log")
-            p, _ = problem.solve(fit.vector, np.ones(fit.spec.size, dtype=bool), CANDIDATE_NFEV)
-        except (ValueError, np.linalg.LinAlgError):
-            continue  # too few bins left: no evidence either way
-        out.append(lumped_values(fit.spec, p, machine.screw_lead, machine.omega_cc))
-    return out
-
-
-def _structural(
-    chosen: dict[str, float], alternatives: list[dict[str, float]]
-) -> tuple[dict[str, float], np.ndarray]:
-    """RMS deviation of the equivalent candidates from the chosen values, and its (τ, T) part.
-
-    Returns
-    -------
-    sigma : dict of str to float
-    lag_covariance : ndarray, shape (3, 3)
-        Mean outer product of the (τ, T_a, T_b) deviations.
-    """
-    dev = np.array([[alt[k] - chosen[k] for k in LUMPED] for alt in alternatives])
-    sigma = {k: float(np.sqrt(np.mean(dev[:, i] ** 2))) for i, k in enumerate(LUMPED)}
-    lag = dev[:, [LUMPED.index(k) for k in _LAG]]
-    return sigma, lag.T @ lag / lag.shape[0]
-
-
 def _spec(n_masses: int, table_index: int, n_extra: int, lag_order: int,
           free_current_loop: bool = False) -> ModelSpec:
     if n_masses == 2:
         return dual_spec(n_extra, lag_order, free_current_loop)
     return chain_spec(n_masses, table_index, n_extra, lag_order, free_current_loop)
-
-
-def correlation_length(fit: FitResult) -> float:
-    """Integrated autocorrelation length [bins] of the fit's weighted residual over frequency.
-
-    ``1 + 2 Σ_k ρ_k`` over the lags k up to the first negative autocorrelation, averaged
-    over the four residual series (real and imaginary log-ratio of both responses). The
-    Jacobian covariance assumes independent bins; a residual that stays correlated over
-    many bins (model error, or the Hann window's overlap between neighbours) carries that
-    many times fewer independent facts.
-    """
-    from cutforce.identification.fit import _weights  # the fit's own weighting
-
-    frf = fit.frf
-    sel = frf.in_band
-    f = frf.frequency[sel]
-    mt, mm = fit.response(f)
-    series = []
-    for model, measured, coherence in ((mt, frf.table, frf.table_coherence),
-                                       (mm, frf.motor, frf.motor_coherence)):
-        e = _weights(coherence[sel], f, "log") * np.log(model / measured[sel])
-        series += [e.real, e.imag]
-    lengths = []
-    for x in series:
-        x = x - x.mean()
-        n = x.size
-        spec = np.fft.rfft(x, 2 * n)
-        acf = np.fft.irfft(spec * np.conj(spec))[:n]
-        if acf[0] <= 0:
-            continue
-        rho = acf / acf[0]
-        stop = int(np.argmax(rho < 0)) if np.any(rho < 0) else n
-        lengths.append(1.0 + 2.0 * float(np.sum(rho[1:stop])))
-    return float(np.mean(lengths)) if lengths else 1.0
-
-
-def _statistical(fit: FitResult, lead: float, omega_cc: float
-                 ) -> tuple[dict[str, float], np.ndarray]:
-    """σ of the lumped quantities and covariance of (τ, T_a, T_b) from the fit's Jacobian.
-
-    The covariance is scaled by :func:`correlation_length` of the residual.
-    """
-    assert fit.spec is not None
-    cov = np.nan_to_num(fit.covariance if fit.covariance is not None
-                        else np.zeros((fit.vector.size,) * 2)) * correlation_length(fit)
-    grad = np.zeros((len(LUMPED), fit.vector.size))
-    for i in np.flatnonzero(np.diag(cov) > 0):
-        h = 1e-6 * max(abs(fit.vector[i]), math.sqrt(cov[i, i]))
-        up, down = fit.vector.copy(), fit.vector.copy()
-        up[i] += h
-        down[i] -= h
-        vu = lumped_values(fit.spec, up, lead, omega_cc)
-        vd = lumped_values(fit.spec, down, lead, omega_cc)
-        grad[:, i] = [(vu[k] - vd[k]) / (2.0 * h) for k in LUMPED]
-    full = grad @ cov @ grad.T
-    sigma = {k: float(math.sqrt(max(full[i, i], 0.0))) for i, k in enumerate(LUMPED)}
-    lag = [LUMPED.index(k) for k in _LAG]
-    return sigma, full[np.ix_(lag, lag)]
 
 
 def select_model(
@@ -585,15 +437,15 @@ def select_model(
         reason += f" (next: {candidates[ranked[1][1]].label}, {ranked[1][0]:.4g})"
     equivalent = tuple(i for e, i in ranked if e <= (1.0 + EQUIVALENT_VALIDATION) * best_error)
     lumped = lumped_values(fit.spec, fit.vector, lead, machine.omega_cc)  # type: ignore[arg-type]
-    statistical, lag_cov = _statistical(fit, lead, machine.omega_cc)
+    stat, lag_cov = statistical(fit, lead, machine.omega_cc)
     alternatives = [candidates[i].lumped for i in equivalent]
     if not quick:
-        alternatives += _band_refits(frf, machine, fit)
-    structural, dev_cov = _structural(lumped, alternatives)
-    total = {k: math.hypot(statistical[k], structural[k]) for k in LUMPED}
+        alternatives += band_refits(frf, machine, fit, CANDIDATE_NFEV)
+    struct, dev_cov = structural(lumped, alternatives)
+    total = {k: math.hypot(stat[k], struct[k]) for k in LUMPED}
     return Identification(
         fit=fit, candidates=tuple(candidates), chosen=chosen, reason=reason, lumped=lumped,
-        statistical=statistical, structural=structural, uncertainties=total,
+        statistical=stat, structural=struct, uncertainties=total,
         lag_covariance=lag_cov + dev_cov, equivalent=equivalent, frf=frf,
         coherent_band=frf.band if coherent_band is None else coherent_band,
     )
