@@ -22,7 +22,7 @@ What a member draws (catalog ranges of ball-screw axes; every value in the TOML)
   torque ripple 0.02–0.06 % of the current limit.
 * **encoders** — 17 to 23 bit rotary, 1–50 nm linear; dead times of the two positions
   0.1–1.2 ms on the 25 µs plant step, at least 0.1 ms apart, either one larger.
-* **controller** — 125, 200 or 250 µs; a band-stop (order 1–2, ±30 % around the first
+* **controller** — 100, 200 or 250 µs; a band-stop (order 1–2, ±30 % around the first
   resonance) or a notch (Q 1.5–4, −14 to −30 dB) at the first resonance; gains by
   :func:`~cutforce.simulation.servo.tune_controller` with the data sheet's rigid inertia,
   checked for margins with the position loop closed and in the sweep's configuration (the
@@ -79,7 +79,9 @@ LEADS = (5e-3, 8e-3, 10e-3, 12e-3, 16e-3, 20e-3)
 SCREW_DIAMETERS = (16e-3, 20e-3, 25e-3, 32e-3, 40e-3, 50e-3)
 MOTOR_COUNTS = (2**17, 2**20, 2**22, 2**23)
 LINEAR_RESOLUTIONS = (1e-9, 5e-9, 10e-9, 20e-9, 50e-9)
-CONTROL_PERIODS = (125e-6, 200e-6, 250e-6)
+#: Control periods: whole multiples of the 50 µs logging period (the logged command then
+#: changes only at sample instants, as the identification's hold model assumes).
+CONTROL_PERIODS = (100e-6, 200e-6, 250e-6)
 MAX_SPINDLE_SPEED = 24000.0
 PLANT_STEP = 25e-6
 SAMPLE_PERIOD = 50e-6
