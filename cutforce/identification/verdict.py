@@ -17,8 +17,9 @@ reports
   ``low-coherence``
       parts of the excited band where the coherence stays below the threshold;
   ``lag-dead-time``
-      the extra lag and a dead time are correlated beyond :data:`MAX_LAG_CORRELATION`:
-      the sweep cannot separate them (the estimate's timing is uncertain by their σ);
+      the extra lag and a dead time are correlated beyond :data:`MAX_LAG_CORRELATION` and
+      the dead time is uncertain by more than half a sample: the sweep cannot separate them
+      (the estimate's timing is uncertain by that σ);
   ``ambiguous-model``
       equivalent models (similar validation error) disagree on J_r or M_t by more than
       :data:`AMBIGUOUS_SPREAD` (the structure uncertainty is in the σ);
@@ -187,8 +188,9 @@ def verdict(
     warnings += _coherence(ident)
     for name, label in (("motor_dead_time", "T_a"), ("table_dead_time", "T_b")):
         rho = ident.correlation("lag_time_constant", name)
-        if math.isfinite(rho) and abs(rho) > MAX_LAG_CORRELATION:
-            sigma = ident.uncertainties[name] * 1e6
+        sigma = ident.uncertainties[name] * 1e6
+        if (math.isfinite(rho) and abs(rho) > MAX_LAG_CORRELATION
+                and ident.uncertainties[name] > 0.5 * ident.frf.sample_period):
             warnings.append(VerdictWarning(
                 "lag-dead-time",
                 f"extra lag and {label} correlate ({rho:+.2f}): the sweep barely separates them;"
