@@ -35,8 +35,8 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from cutforce.friction._lookup import friction_lookup_kernel
 from cutforce.io.atomic import atomic_write
-from cutforce.observers import _kernel as kern
 from cutforce.stage import StageParameters
 from cutforce.trace import Trace
 
@@ -199,7 +199,7 @@ class FrictionMap:
         d = np.ascontiguousarray(d)
         out = np.empty_like(x)
         grid, values = self.kernel_arrays()
-        bad = kern.friction_lookup_kernel(grid, values, x, d, out)
+        bad = friction_lookup_kernel(grid, values, x, d, out)
         if bad:
             msgs = []
             for sign, name in ((1, "+x"), (-1, "-x")):

@@ -32,10 +32,8 @@ above the modes dominate).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
-import scipy.optimize
 
 from cutforce.identification.features import Features, find_features, phase_slope
 from cutforce.identification.frf import DEFAULT_COHERENCE_THRESHOLD, FRF, estimate_frf
@@ -46,6 +44,7 @@ from cutforce.identification.model import (
     chain_spec,
     dual_spec,
 )
+from cutforce.identification.problem import FitProblem
 from cutforce.identification.result import FitResult, build_result
 from cutforce.machine import Machine
 from cutforce.models.chain import chain_from_frequencies
@@ -65,71 +64,6 @@ _TIME_SCALE = 1e-3
 _ZETA_SCALE = 0.01
 _STEP3 = ("motor_damping", "table_damping", "lag_time_constant",
               "motor_dead_time", "table_dead_time")
-
-
-@dataclass
-class _Problem:
-    """Band data, weights and the parameter scaling of one fit."""
-
-    spec: ModelSpec
-    frequency: np.ndarray
-    table: np.ndarray
-    motor: np.ndarray
-    w_table: np.ndarray
-    w_motor: np.ndarray
-    sample_period: float
-    omega_cc: float
-    scale: np.ndarray
-    lower: np.ndarray
-    upper: np.ndarray
-
-    def to_internal(self, p: np.ndarray) -> np.ndarray:
-        log = self.spec.log
-        return np.where(log, np.log(np.where(log, p, 1.0)), p / self.scale)
-
-    def to_physical(self, x: np.ndarray) -> np.ndarray:
-        return np.where(self.spec.log, np.exp(np.where(self.spec.log, x, 0.0)), x * self.scale)
-
-    def residual_parts(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Complex log-ratios model/measured of (table, motor), unweighted."""
-        mt, mm = self.spec.measured_response(p, self.frequency, self.sample_period, self.omega_cc)
-        return np.log(mt / self.table), np.log(mm / self.motor)
-
-    def weights(self, magnitude_only: bool = False) -> np.ndarray:
-        """Weights of the residual vector [table mag, table phase, motor mag, motor phase]."""
-        if magnitude_only:
-            return np.concatenate([self.w_table, self.w_motor])
-        return np.concatenate([self.w_table, self.w_table, self.w_motor, self.w_motor])
-
-    def residual(self, p: np.ndarray, magnitude_only: bool = False) -> np.ndarray:
-        et, em = self.residual_parts(p)
-        if magnitude_only:
-            return self.weights(True) * np.concatenate([et.real, em.real])
-        return self.weights() * np.concatenate([et.real, et.imag, em.real, em.imag])
-
-    def solve(
-        self, p0: np.ndarray, free: np.ndarray
-    ) -> tuple[np.ndarray, scipy.optimize.OptimizeResult]:
-        """Least squares over the ``free`` parameters from ``p0``; returns (p, result)."""
-        x_all = self.to_internal(p0)
-        lo, hi = self.lower[free], self.upper[free]
-        x0 = np.clip(x_all[free], lo, hi)
-
-        def fun(xf: np.ndarray) -> np.ndarray:
-            x = x_all.copy()
-            x[free] = xf
-            return self.residual(self.to_physical(x))
-
-        res = scipy.optimize.least_squares(
-            fun, x0, bounds=(lo, hi), method="trf", x_scale=1.0,
-            ftol=1e-12, xtol=1e-12, gtol=1e-12, max_nfev=100 * (1 + int(free.sum())),
-        )
-        x = x_all.copy()
-        # TRF keeps iterates strictly inside the bounds; a parameter the solver reports on
-        # a bound is put exactly on it (τ = 0 means ω_comp = ∞, not 1e29 rad/s)
-        xf = np.where(res.active_mask < 0, lo, np.where(res.active_mask > 0, hi, res.x))
-        x[free] = xf
-        return self.to_physical(x), res
 
 
 def _weights(coherence: np.ndarray, frequency: np.ndarray, weighting: str) -> np.ndarray:
@@ -163,7 +97,7 @@ def _critical(spec: ModelSpec, p: np.ndarray) -> np.ndarray:
 
 
 def _problem(frf: FRF, machine: Machine, spec: ModelSpec, p0: np.ndarray,
-             weighting: str) -> _Problem:
+             weighting: str) -> FitProblem:
     band = frf.in_band
     f = frf.frequency[band]
     if f.size < spec.size + 5:
@@ -190,7 +124,7 @@ def _problem(frf: FRF, machine: Machine, spec: ModelSpec, p0: np.ndarray,
     upper[spec.index("lag_time_constant")] = MAX_LAG_TIME_CONSTANT / _TIME_SCALE
     upper[spec.index("motor_dead_time")] = MAX_DEAD_TIME / _TIME_SCALE
     upper[spec.index("table_dead_time")] = MAX_DEAD_TIME / _TIME_SCALE
-    return _Problem(
+    return FitProblem(
         spec, f, frf.table[band], frf.motor[band],
         _weights(frf.table_coherence[band], f, weighting),
         _weights(frf.motor_coherence[band], f, weighting),
@@ -232,7 +166,7 @@ def _mechanics_start(spec: ModelSpec, features: Features, machine: Machine) -> n
     return p
 
 
-def _lag_start(problem: _Problem, p: np.ndarray, features: Features) -> np.ndarray:
+def _lag_start(problem: FitProblem, p: np.ndarray, features: Features) -> np.ndarray:
     """Step 3a: dead times from the phase slope away from the modes (τ = 0 for now)."""
     spec = problem.spec
     f = problem.frequency

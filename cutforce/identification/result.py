@@ -16,7 +16,6 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.optimize
@@ -24,12 +23,10 @@ import scipy.optimize
 from cutforce.identification.features import Features
 from cutforce.identification.frf import FRF
 from cutforce.identification.model import ModelSpec
+from cutforce.identification.problem import FitProblem
 from cutforce.machine import Machine
 from cutforce.models.chain import Element, MultiMassChain, Spring
 from cutforce.stage import StageParameters
-
-if TYPE_CHECKING:
-    from cutforce.identification.fit import _Problem
 
 __all__ = ["UNITS", "FitResult", "ResidualBand", "build_result", "unit_of"]
 
@@ -248,7 +245,7 @@ def _derived(spec: ModelSpec, p: np.ndarray) -> dict[str, float]:
     return out
 
 
-def _bands(problem: _Problem, p: np.ndarray) -> tuple[ResidualBand, ...]:
+def _bands(problem: FitProblem, p: np.ndarray) -> tuple[ResidualBand, ...]:
     """Unweighted RMS misfit per octave of the band and overall (bins the fit used)."""
     et, em = problem.residual_parts(p)
     f = problem.frequency
@@ -280,7 +277,7 @@ def _bands(problem: _Problem, p: np.ndarray) -> tuple[ResidualBand, ...]:
 
 
 def build_result(
-    problem: _Problem,
+    problem: FitProblem,
     p: np.ndarray,
     res: scipy.optimize.OptimizeResult,
     features: Features,

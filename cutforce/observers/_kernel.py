@@ -17,10 +17,10 @@ Status codes written per sample: see :data:`OK`, :data:`STARTUP`, :data:`SLOW`,
 
 from __future__ import annotations
 
-import math
-
 import numba
 import numpy as np
+
+from cutforce.friction._lookup import interp_friction
 
 HEADER = 10
 
@@ -49,25 +49,6 @@ SLOW = 2  #: friction not compensated: slower than the map's speed range, or the
 UNCOVERED = 3  #: position/direction outside the friction map (edge value used)
 
 
-@numba.njit(cache=True, inline="always")
-def _interp(fgrid, fvals, row, x):
-    """Linear interpolation between bin centres of row ``row``; returns (value, covered)."""
-    lo = int(fgrid[2 + 2 * row])
-    hi = int(fgrid[3 + 2 * row])
-    if hi < lo:
-        return 0.0, False
-    u = (x - fgrid[0]) * fgrid[1] - 0.5  # in bin-centre units
-    tol = fgrid[6]  # bins beyond the outer edges where the edge value is still accepted
-    covered = (u >= lo - 0.5 - tol) and (u <= hi + 0.5 + tol)
-    if u <= lo:
-        return fvals[row, lo], covered
-    if u >= hi:
-        return fvals[row, hi], covered
-    i = math.floor(u)
-    frac = u - i
-    return fvals[row, i] + frac * (fvals[row, i + 1] - fvals[row, i]), covered
-
-
 @numba.njit(cache=True, _nrt=False)  # per sample: no reference counting (no allocation)
 def friction_step(
     vs, position, j, last_row, countdown, min_speed, cover_speed, settle, fgrid, fvals, report
@@ -86,7 +67,7 @@ def friction_step(
     row = -1
     if abs(vs) >= min_speed:
         row = 0 if vs > 0.0 else 1
-        fric, covered = _interp(fgrid, fvals, row, position)
+        fric, covered = interp_friction(fgrid, fvals, row, position)
         if not covered and abs(vs) < cover_speed:
             code = SLOW  # a ramp at the stroke end outside the map: invalid only
         elif not covered:
@@ -104,19 +85,6 @@ def friction_step(
     if row < 0:
         code = SLOW
     return fric, code, row, countdown
-
-
-@numba.njit(cache=True)
-def friction_lookup_kernel(fgrid, fvals, position, direction, out):  # pragma: no cover
-    """Vectorised friction lookup with the kernel's interpolation; returns #uncovered."""
-    bad = 0
-    for k in range(position.shape[0]):
-        row = 0 if direction[k] > 0 else 1
-        value, covered = _interp(fgrid, fvals, row, position[k])
-        out[k] = value
-        if not covered:
-            bad += 1
-    return bad
 
 
 @numba.njit(cache=True)

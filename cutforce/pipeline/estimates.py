@@ -36,7 +36,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from cutforce import __version__
+from cutforce._version import __version__
 from cutforce.io.atomic import atomic_write
 from cutforce.observers import ForceEstimate
 

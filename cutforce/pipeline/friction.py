@@ -14,7 +14,7 @@ import json
 from collections.abc import Sequence
 from typing import Any
 
-from cutforce import __version__
+from cutforce._version import __version__
 from cutforce.friction.map import FrictionMap
 from cutforce.pipeline.motion import DIRECTION_LABEL, check_idle_trajectory
 from cutforce.stage import StageParameters

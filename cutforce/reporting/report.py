@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cutforce import __version__
+from cutforce._version import __version__
 from cutforce.friction.map import FrictionMap
 from cutforce.identification.result import FitResult, unit_of
 from cutforce.identification.stage_file import StageFile
