@@ -4,27 +4,32 @@ What a user of a real machine would do, on simulated logs, with every file left 
 output folder so that the commands can be rerun on them:
 
 1. **machine file** ``machine.toml``: catalog values only (torque constant, lead, designed
-   current-loop bandwidth, logging period; :func:`~cutforce.studies.design.catalog_machine`);
+   current-loop bandwidth, encoder resolutions, logging period;
+   :func:`~cutforce.simulation.catalog_machine`);
 2. **identification**: a swept-sine test (``sweep.parquet``), fitted with ``model="auto"``
    (a chain with as many modes as the sweep shows) → ``stage.toml``, read back as what the
    estimators use;
 3. **per spindle speed** of the paper's Table 2 (1000 … 12 000 min⁻¹): five idling runs and
    a cutting test (``traces/``), friction maps from the idling runs for every estimator and
-   lag setting (``friction/``, :func:`cutforce.pipeline.build_friction_map`), and thrust,
-   DOB, MEDOB (and Kalman, when registered) with and without phase-lag compensation on the
-   cut, scored against the dynamometer (:func:`cutforce.reporting.compare_cut`);
+   lag setting (``friction/``, :func:`cutforce.estimation.friction_maps`), and every
+   registered estimator with and without phase-lag compensation on the cut, scored against
+   the dynamometer (:func:`cutforce.estimation.compare_cut`);
 4. ``report.html`` (:func:`cutforce.reporting.write_report`), ``errors.json``, the error
    table (as ``cutforce study spindle-sweep`` prints it) and the commands to run next.
 
 The estimators see only what the files hold: the traces are written without
 ``force_true``, the stage comes from the stage file, the friction from the maps. Seeds
-follow :func:`~cutforce.studies.design.run_seed`, so the numbers equal those of
+follow :func:`~cutforce.studies.run_seed`, so the numbers equal those of
 :func:`~cutforce.studies.spindle_sweep_study` on the same stage (a test checks this).
 The speeds are tasks of :func:`cutforce.batch.map_tasks`: serially in this process by
 default, or on a dask cluster (``scheduler="local"`` or an address); the results are the
 same. Serial is the default because the tasks are unequal (the 1000 min⁻¹ test, 1 mm/s
 feed, takes about 40 % of the work) and a local cluster's start-up costs more than it
 saves on few cores (measured on 2 cores: 11.9 s on a local cluster, 9.8 s serially).
+
+What it prints goes through ``log``: lines of text, and the finished
+:class:`~cutforce.estimation.SpindleSweepResult` where the error table belongs (the command
+line draws it); the library itself prints nothing.
 """
 
 from __future__ import annotations
@@ -40,48 +45,50 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from rich.console import Console
-from rich.markup import escape
-
-from cutforce import pipeline, simulation
+from cutforce import simulation
 from cutforce.batch import map_tasks
-from cutforce.friction.map import FrictionMap
-from cutforce.identification import FitResult, identify, read_stage_file, save_stage
-from cutforce.identification.stage_file import StageFile, load_stage
-from cutforce.io import read_any, save_trace
-from cutforce.io.atomic import atomic_write_text
-from cutforce.machine import Machine, load_machine
-from cutforce.reporting import (
-    CutComparison,
-    FrictionChoice,
-    Provenance,
-    available_methods,
-    compare_cut,
-    write_report,
-)
-from cutforce.simulation import StageConfig
-from cutforce.stage import StageParameters
-from cutforce.studies import (
+from cutforce.estimation import (
     DEFAULT_DESIGN,
-    DEFAULT_SPINDLE_SPEEDS,
+    CutComparison,
     EstimatorDesign,
+    EstimatorSettings,
+    FrictionChoice,
     SpindleSweepRecord,
     SpindleSweepResult,
+    compare_cut,
+    friction_maps,
+    read_trace,
+    read_traces,
+)
+from cutforce.friction import FrictionMap, save_friction
+from cutforce.identification import FitResult, identify, read_stage_file, save_stage
+from cutforce.identification.stage_file import StageFile, load_stage
+from cutforce.io import save_trace
+from cutforce.io.atomic import atomic_write_text
+from cutforce.machine import Machine, load_machine
+from cutforce.methods import METHODS
+from cutforce.reporting import Provenance, write_report
+from cutforce.simulation import StageConfig, catalog_machine
+from cutforce.stage import StageParameters
+from cutforce.studies import (
+    DEFAULT_SPINDLE_SPEEDS,
+    DISCARD_RUNS,
+    IDLE_RUNS,
+    LAG_SETTINGS,
     run_seed,
 )
-from cutforce.studies.cli import spindle_sweep_table
-from cutforce.studies.design import catalog_machine
-from cutforce.studies.spindle_sweep import DISCARD_RUNS, IDLE_RUNS, LAG_SETTINGS
 
 __all__ = [
     "DEMO_PRESET",
     "DEMO_SEED",
     "QUICK_DURATION",
     "QUICK_SPEEDS",
+    "DemoLog",
     "DemoResult",
     "ProgressFactory",
     "SpeedResult",
     "SpeedTask",
+    "next_commands",
     "run_demo",
     "run_speed",
 ]
@@ -94,6 +101,8 @@ QUICK_DURATION = 0.2  # s of full engagement per run (preset: 1 s)
 
 ProgressFactory = Callable[[str], AbstractContextManager[Callable[[float], None]]]
 """``progress(description)`` returns a context manager yielding a ``callback(fraction)``."""
+DemoLog = Callable[[str | SpindleSweepResult], None]
+"""``log(item)``: a line of text to show, or the error table's data where it belongs."""
 
 
 # ---------------------------------------------------------------------------------------------
@@ -119,7 +128,7 @@ class SpeedTask:
     cut_duration : float or None
         Full-engagement time per run [s] (None: the preset's).
     seed : int
-        Base seed (:func:`~cutforce.studies.design.run_seed`).
+        Base seed (:func:`~cutforce.studies.run_seed`).
     design : EstimatorDesign
         Observer LPF and friction-map choices.
     out_dir : Path
@@ -199,40 +208,23 @@ def run_speed(task: SpeedTask) -> SpeedResult:
         files.append(save_trace(trace.without_truth(), traces_dir / f"{name}.parquet"))
 
     # from here on only the files: what a user of the machine has
-    idle = pipeline.read_traces(files[:IDLE_RUNS], machine)
-    cut = read_any(files[IDLE_RUNS], machine.signals)
-    friction: dict[tuple[str, bool], FrictionMap] = {}
+    idle = read_traces(files[:IDLE_RUNS], machine)
+    cut = read_trace(files[IDLE_RUNS], machine)
+    settings = EstimatorSettings.for_machine(machine, design=task.design)
+    friction = friction_maps(idle, task.stage, settings, task.methods, LAG_SETTINGS,
+                             discard=DISCARD_RUNS, stage_label=task.stage_label)
     choices: dict[tuple[str, bool], FrictionChoice | None] = {}
-    for lag in LAG_SETTINGS:
-        for method in task.methods:
-            options = pipeline.observer_options(method, lag, machine, task.design)
-            fmap = pipeline.build_friction_map(
-                idle, task.stage, discard=DISCARD_RUNS, method=method, options=options,
-                design=task.design, stage_label=task.stage_label,
-            )
-            path = fmap.save(_friction_file(task.out_dir, speed, method, lag))
-            files.append(path)
-            friction[(method, lag)] = fmap
-            choices[(method, lag)] = FrictionChoice(fmap, path.name)
+    for (method, lag), fmap in friction.items():
+        path = save_friction(fmap, _friction_file(task.out_dir, speed, method, lag))
+        files.append(path)
+        choices[(method, lag)] = FrictionChoice(fmap, path.name)
     comparison = compare_cut(
         cut, task.stage, methods=task.methods, lag_settings=LAG_SETTINGS, friction=choices,
         machine=machine, design=task.design, label=files[IDLE_RUNS].name,
-        flutes=cfg.cutting.flutes,  # a process parameter the machinist chose
+        spindle_speed=speed, flutes=cfg.cutting.flutes,  # a process parameter the machinist chose
     )
-    records = []
-    for r in comparison.runs:
-        # the simulated dynamometer is in every cut trace, so every run is scored
-        assert r.error_std is not None
-        assert r.estimate_std is not None
-        assert r.reference_std is not None
-        fmap = friction[(r.method, r.lag_compensation)]
-        records.append(SpindleSweepRecord(
-            spindle_speed=speed, method=r.method, lag_compensation=r.lag_compensation,
-            error_std=r.error_std, estimate_std=r.estimate_std, reference_std=r.reference_std,
-            tooth_pass_frequency=speed / 60.0 * cfg.cutting.flutes,
-            friction_deviation=tuple(float(v) for v in fmap.per_run_deviation),
-            cut_window=comparison.window,
-        ))
+    # the simulated dynamometer is in every cut trace, so every run is scored
+    records = comparison.sweep_records()
     return SpeedResult(speed, tuple(records), comparison, friction, tuple(files))
 
 
@@ -323,8 +315,7 @@ def _identify(
         extra = {} if callback is None else {"progress": callback}
         sweep = simulation.simulate(cfg, "sweep", seed=seed, **extra)
     sweep_path = save_trace(sweep.without_truth(), out_dir / "sweep.parquet")
-    fit = identify(read_any(sweep_path, machine.signals).without_truth(), machine,
-                   model="auto")
+    fit = identify(read_trace(sweep_path, machine), machine, model="auto")
     stage_path = save_stage(fit, out_dir / "stage.toml",
                             source="identified from sweep.parquet (auto model)",
                             sweep="sweep.parquet", machine="machine.toml")
@@ -335,13 +326,13 @@ def _identify(
 
 def run_demo(
     out_dir: Path,
-    console: Console,
     *,
     quick: bool = False,
     seed: int = DEMO_SEED,
     scheduler: str | None = None,
     progress: ProgressFactory | None = None,
     command: str = "",
+    log: DemoLog | None = None,
 ) -> DemoResult:
     """Run the paper's study on ``paper2016`` end to end, write files and the report.
 
@@ -349,8 +340,6 @@ def run_demo(
     ----------
     out_dir : Path
         Folder for all files (created).
-    console : rich.console.Console
-        Where the summary, the table and the next commands are printed.
     quick : bool
         Two speeds (:data:`QUICK_SPEEDS`) and :data:`QUICK_DURATION` s cuts instead of the
         paper's six speeds and the preset's 1 s.
@@ -362,14 +351,19 @@ def run_demo(
         ``out_dir``).
     progress : callable, optional
         Progress display factory (see :data:`ProgressFactory`); closed before anything is
-        printed to ``console``.
+        logged.
     command : str
         The command line, for the report's provenance.
+    log : callable, optional
+        Receives the summary lines and the error table's data (a
+        :class:`~cutforce.estimation.SpindleSweepResult`), in order (see :data:`DemoLog`);
+        :func:`next_commands` gives what to run next.
 
     Returns
     -------
     DemoResult
     """
+    show: DemoLog = log if log is not None else (lambda item: None)
     t_start = time.perf_counter()
     out_dir = Path(out_dir)
     for sub in ("", "traces", "friction"):
@@ -378,8 +372,8 @@ def run_demo(
     speeds = QUICK_SPEEDS if quick else DEFAULT_SPINDLE_SPEEDS
     duration = QUICK_DURATION if quick else None
     shown = f"{QUICK_DURATION:g} s" if quick else f"{cfg.trajectory.cut_duration:g} s"
-    console.print(
-        f"[bold]cutforce demo[/]: the 2016 paper's study on the virtual stage {cfg.name},"
+    show(
+        f"cutforce demo: the 2016 paper's study on the virtual stage {cfg.name},"
         f" {len(speeds)} spindle speeds, {shown} of full engagement per run"
         + (" (--quick)" if quick else "")
     )
@@ -388,13 +382,13 @@ def run_demo(
     machine, fit, stage, files = ident.machine, ident.fit, ident.stage, ident.files
     t_ident = time.perf_counter()
     res = ", ".join(f"{f:.0f}" for f in fit.resonances)
-    console.print(
+    show(
         f" 1 identification: {ident.sweep_duration:.1f} s swept-sine log → {fit.model} model,"
-        f" {fit.n_masses} masses (resonances {res} Hz) → {escape(str(files[2]))}"
+        f" {fit.n_masses} masses (resonances {res} Hz) → {files[2]}"
         f" [{t_ident - t_start:.1f} s]"
     )
 
-    methods = available_methods()
+    methods = tuple(METHODS)
     # absolute paths: workers of another cluster do not share our working directory
     tasks = [SpeedTask(cfg, machine, stage, s, methods, duration, seed, DEFAULT_DESIGN,
                        out_dir.absolute(), "stage.toml") for s in speeds]
@@ -413,13 +407,13 @@ def run_demo(
     )
     for o in outcomes:
         files.extend(o.files)
-    console.print(
+    show(
         f" 2 cutting tests: {len(speeds)} speeds × ({IDLE_RUNS} idling runs + 1 cut),"
         f" {len(methods) * len(LAG_SETTINGS)} friction maps and estimates each"
         f" ({', '.join(methods)}; without and with lag compensation)"
         f" [{t_cuts - t_ident:.1f} s]"
     )
-    console.print(spindle_sweep_table(result))
+    show(result)
 
     files.append(_write_json(out_dir / "errors.json", result))
     with _progress(progress, "writing the report"):
@@ -439,14 +433,12 @@ def run_demo(
     files.append(report)
     t_end = time.perf_counter()
     size = sum(p.stat().st_size for p in files if p.exists())
-    console.print(f" 3 report: {escape(str(report))} ({report.stat().st_size / 1e6:.1f} MB)"
-                  f" [{t_end - t_cuts:.1f} s]")
-    console.print(f"   files in {escape(str(out_dir))}: machine.toml, stage.toml, sweep.parquet,"
-                  f" traces/ ({len(speeds) * (IDLE_RUNS + 1)}), friction/"
-                  f" ({len(speeds) * len(methods) * len(LAG_SETTINGS)}), errors.json,"
-                  f" report.html; {size / 1e6:.0f} MB in all")
-    _print_next(console, out_dir, speeds[-1])
-    console.print(f"total {t_end - t_start:.1f} s")
+    show(f" 3 report: {report} ({report.stat().st_size / 1e6:.1f} MB)"
+         f" [{t_end - t_cuts:.1f} s]")
+    show(f"   files in {out_dir}: machine.toml, stage.toml, sweep.parquet,"
+         f" traces/ ({len(speeds) * (IDLE_RUNS + 1)}), friction/"
+         f" ({len(speeds) * len(methods) * len(LAG_SETTINGS)}), errors.json,"
+         f" report.html; {size / 1e6:.0f} MB in all")
     timings = {"identification": t_ident - t_start, "cutting tests": t_cuts - t_ident,
                "report": t_end - t_cuts, "total": t_end - t_start}
     return DemoResult(out_dir, report, result, fit, stage, tuple(files), timings, methods)
@@ -476,7 +468,6 @@ def _provenance(
     command: str,
     timings: dict[str, float],
 ) -> Provenance:
-    skipped = [] if "kalman" in methods else ["kalman: not registered in this cutforce"]
     return Provenance(
         command=command or "cutforce demo",
         preset=cfg.name,
@@ -493,7 +484,7 @@ def _provenance(
             "full engagement per run": "the preset's" if duration is None else f"{duration:g} s",
             "run seeds": "base·10⁷ + 10·n + k; runs k = 1–5 idling, 6 the cut",
             "idling runs": f"{IDLE_RUNS} per speed, runs 1–{DISCARD_RUNS} discarded",
-            "estimators": ", ".join(methods) + (f" ({'; '.join(skipped)})" if skipped else ""),
+            "estimators": ", ".join(methods),
             **{f"time: {k}": f"{v:.1f} s" for k, v in timings.items()},
         },
     )
@@ -518,37 +509,45 @@ def _notes(result: SpindleSweepResult, quick: bool) -> list[str]:
     return notes
 
 
-def _print_next(console: Console, out_dir: Path, speed: float) -> None:
+def next_commands(out_dir: Path, speed: float) -> list[str]:
+    """Return the commands that rerun each step on the demo's files, then on your machine.
+
+    Parameters
+    ----------
+    out_dir : Path
+        The demo folder.
+    speed : float
+        The spindle speed [min⁻¹] whose files the examples use.
+
+    Returns
+    -------
+    list of str
+        Lines: a blank line, a heading ending in ``:``, commands indented by two spaces.
+    """
     d = shlex.quote(str(out_dir))
     tag = _tag(speed)
     m, s = f"--machine {d}/machine.toml", f"--stage {d}/stage.toml"
-    lines = [
+    return [
         "",
-        "[bold]Rerun the steps on these files[/] (e.g. the "
-        f"{speed:g} min⁻¹ test):",
+        f"Rerun the steps on these files (e.g. the {speed:g} min⁻¹ test):",
         f"  cutforce identify {d}/sweep.parquet {m} -o {d}/stage-again.toml --plot {d}/fit.png",
-    ]
-    lines += [
         f"  cutforce friction {d}/traces/idle-{tag}-run*.parquet {m} {s}"
         f" -o {d}/my-friction.parquet",
         f"  cutforce estimate {d}/traces/cut-{tag}.parquet {m} {s} --friction"
         f" {d}/my-friction.parquet -o {d}/force-{tag}.csv",
-
         f"  cutforce report {m} {s} --sweep {d}/sweep.parquet --friction {d}/friction"
         f" {d}/traces/cut-{tag}.parquet -o {d}/report-{tag}.html",
         f"  cutforce report {m} {s} --friction {d}/friction {d}/traces/cut-*.parquet"
         f" -o {d}/report-all.html   # every speed: the table above again",
         "",
-        "[bold]On your own machine[/]: write machine.toml with your drive's catalog values and"
-        " the columns of your CNC's export (\\[signals]), then:",
+        "On your own machine: write machine.toml with your drive's catalog values and"
+        " the columns of your CNC's export ([signals]), then:",
         "  cutforce inspect SWEEP.csv --machine machine.toml",
         "  cutforce identify SWEEP.csv --machine machine.toml -o stage.toml --plot fit.png",
+        "  cutforce friction IDLE1.csv ... IDLE5.csv --machine machine.toml"
+        " --stage stage.toml -o friction.parquet",
+        "  cutforce estimate CUT.csv --machine machine.toml --stage stage.toml"
+        " --friction friction.parquet -o force.csv",
+        "  cutforce report --machine machine.toml --stage stage.toml --sweep SWEEP.csv"
+        " --friction friction.parquet CUT.csv -o report.html",
     ]
-    lines.append("  cutforce friction IDLE1.csv ... IDLE5.csv --machine machine.toml"
-                 " --stage stage.toml -o friction.parquet")
-    lines.append("  cutforce estimate CUT.csv --machine machine.toml --stage stage.toml"
-                 " --friction friction.parquet -o force.csv")
-    lines.append("  cutforce report --machine machine.toml --stage stage.toml --sweep SWEEP.csv"
-                 " --friction friction.parquet CUT.csv -o report.html")
-    for line in lines:
-        console.print(line, highlight=False, soft_wrap=True)

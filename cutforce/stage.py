@@ -86,6 +86,22 @@ class StageParameters:
         """Total mass referred to the table, M_t + J_r / R² [kg]."""
         return self.table_mass + self.motor_inertia / self.R**2
 
+    @property
+    def has_lags(self) -> bool:
+        """Whether the stage knows of a phase lag to compensate.
+
+        True if a current-response bandwidth is finite or a dead time is non-zero: then
+        phase-lag compensation (paper Fig. 9) changes the estimate; without lags it is a
+        no-op.
+        """
+        return (
+            math.isfinite(self.omega_cc)
+            or math.isfinite(self.omega_comp)
+            or self.current_dead_time > 0
+            or self.motor_dead_time > 0
+            or self.table_dead_time > 0
+        )
+
     def dual_inertia(self) -> DualInertiaModel:
         """Return the dual-inertia model these parameters describe (needs ``stiffness``)."""
         if self.stiffness is None:

@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from cutforce import batch, cli, pipeline
+from cutforce import batch, cli, estimation
+from cutforce.friction import save_friction
 from cutforce.identification import identify, load_stage, save_stage
 from cutforce.io import save_trace
 from cutforce.machine import load_machine
@@ -62,9 +63,9 @@ def files(tmp_path_factory: pytest.TempPathFactory) -> SimpleNamespace:
     stage = load_stage(stage_path, machine)
     idle = [simulate(cfg, "idle", spindle_speed=7000.0, run=k, seed=200 + k, duration=0.2)
             .without_truth() for k in range(1, 6)]
-    options = pipeline.observer_options("medob", True, machine)
-    fmap = pipeline.build_friction_map(idle, stage, options=options)
-    friction = fmap.save(root / "friction.parquet")
+    settings = estimation.EstimatorSettings.for_machine(machine, "medob", True)
+    fmap = estimation.build_friction_map(idle, stage, settings)
+    friction = save_friction(fmap, root / "friction.parquet")
     cuts = [save_trace(simulate(cfg, "cut", spindle_speed=7000.0, run=6, seed=300 + k,
                                 duration=0.2), root / f"cut{k}.parquet") for k in range(3)]
     return SimpleNamespace(root=root, machine=machine_path, stage=stage_path,

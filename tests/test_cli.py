@@ -17,6 +17,8 @@ from rich.console import Console
 
 import cutforce
 from cutforce import Trace, TraceMeta, cli, demo
+from cutforce.cli import simulate as cli_simulate
+from cutforce.cli.common import TraceProgress
 from cutforce.io import load_trace
 
 
@@ -64,7 +66,7 @@ class FakeSimulation:
 @pytest.fixture
 def fake_sim(monkeypatch: pytest.MonkeyPatch) -> FakeSimulation:
     fake = FakeSimulation()
-    monkeypatch.setattr(cli, "simulation", fake)
+    monkeypatch.setattr(cli_simulate, "simulation", fake)
     monkeypatch.setattr(demo, "simulation", fake)
     return fake
 
@@ -195,7 +197,7 @@ def test_simulate_requires_output(runner: CliRunner, fake_sim: FakeSimulation) -
 def test_simulate_failure_exits_1_with_one_line(
     runner: CliRunner, monkeypatch: pytest.MonkeyPatch, tmp_path: Path, error: Exception
 ) -> None:
-    monkeypatch.setattr(cli, "simulation", FakeSimulation(error=error))
+    monkeypatch.setattr(cli_simulate, "simulation", FakeSimulation(error=error))
     out = tmp_path / "t.parquet"
     result = runner.invoke(
         cli.main, ["simulate", "--preset", "nope", "--scenario", "cut", "-o", str(out)]
@@ -225,7 +227,7 @@ def test_long_error_message_stays_on_one_line(
     runner: CliRunner, monkeypatch: pytest.MonkeyPatch, tmp_path: Path
 ) -> None:
     message = "x" * 300 + " [red]not markup[/red]"
-    monkeypatch.setattr(cli, "simulation", FakeSimulation(error=ValueError(message)))
+    monkeypatch.setattr(cli_simulate, "simulation", FakeSimulation(error=ValueError(message)))
     result = runner.invoke(
         cli.main, ["simulate", "--preset", "p", "--scenario", "cut", "-o", str(tmp_path / "t.csv")]
     )
@@ -280,13 +282,13 @@ def test_demo_failure_exits_1(
 def test_progress_off_terminal_prints_quarters_only_for_long_runs() -> None:
     buffer = io.StringIO()
     console = Console(file=buffer, force_terminal=False)
-    with cli.TraceProgress(console, "sim", long_after=0.0) as progress:
+    with TraceProgress(console, "sim", long_after=0.0) as progress:
         for fraction in (0.1, 0.3, 0.35, 0.6, float("nan"), 1.5):
             progress(fraction)
     assert buffer.getvalue().splitlines() == ["sim: 30%", "sim: 60%", "sim: 100%"]
 
     quiet = io.StringIO()
-    with cli.TraceProgress(Console(file=quiet, force_terminal=False), "sim") as progress:
+    with TraceProgress(Console(file=quiet, force_terminal=False), "sim") as progress:
         for fraction in np.linspace(0.0, 1.0, 11):
             progress(fraction)
     assert quiet.getvalue() == ""
@@ -295,7 +297,7 @@ def test_progress_off_terminal_prints_quarters_only_for_long_runs() -> None:
 def test_progress_on_terminal_draws_a_bar_and_clears_it() -> None:
     buffer = io.StringIO()
     console = Console(file=buffer, force_terminal=True, width=80)
-    with cli.TraceProgress(console, "sim") as progress:
+    with TraceProgress(console, "sim") as progress:
         for fraction in (-0.2, 0.5, float("nan"), 1.0):
             progress(fraction)
         assert progress._progress is not None

@@ -18,14 +18,13 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from cutforce import cli, pipeline
-from cutforce.evaluation import error_std
+from cutforce import cli, estimation
+from cutforce.evaluation import error_std, score
 from cutforce.evaluation.metrics import longest_run
-from cutforce.friction.map import FrictionMap
+from cutforce.friction import load_friction
 from cutforce.identification import identify, save_stage
 from cutforce.io import save_trace
 from cutforce.machine import load_machine
-from cutforce.observers import OBSERVERS
 from cutforce.simulation import load_preset, simulate
 from cutforce.trace import Trace, TraceMeta
 
@@ -152,18 +151,19 @@ def test_friction_builds_the_map_from_foreign_idle_runs(chain):
     assert out.count("│ kept") == 3
     for path in chain.idle:
         assert path.name in out
-    fmap = FrictionMap.load(chain.friction)
+    fmap = load_friction(chain.friction)
     assert fmap.method == "medob"
     assert fmap.discarded == (1, 2)
     # a foreign trace carries no feed rate: the map took it from the speed (7 mm/s here)
-    traces = pipeline.read_traces(chain.idle, load_machine(chain.machine), reference=False)
+    traces = estimation.read_traces(chain.idle, load_machine(chain.machine), reference=False)
     assert all(t.meta.feed_rate is None for t in traces)
-    assert np.allclose(fmap.info["feed_speeds"], 7e-3, rtol=0.15)
-    cruise = [m["feed_speed"] for m in fmap.info["cutforce"]["feed_motion"]]
+    made = fmap.provenance
+    assert np.allclose(made.feed_speeds, 7e-3, rtol=0.15)
+    cruise = [m.feed_speed for m in made.motions]
     assert np.allclose(cruise, 7e-3, rtol=0.03)
-    record = fmap.info["cutforce"]
-    assert record["inputs"] == [str(p) for p in chain.idle]
-    assert record["lag_compensation"] is True
+    assert made.inputs == tuple(str(p) for p in chain.idle)
+    assert made.lag_compensation is True
+    assert made.stage == str(chain.stage)
     kept = fmap.per_run_deviation[2:]
     assert np.all(np.isfinite(fmap.per_run_deviation))
     assert np.all(kept < 8.0)
@@ -248,10 +248,10 @@ def test_estimate_writes_time_force_reference_valid(chain, tmp_path):
     assert result.exit_code == 0, result.output + result.stderr
     assert result.stderr == ""
     assert invoke(*estimate_args(chain, chain.cut_files[0]), "-o", parquet).exit_code == 0
-    written = pipeline.load_estimate(csv).columns
+    written = estimation.load_estimate(csv).columns
     assert list(written) == ["time", "force", "force_measured", "valid"]
     assert csv.read_text().splitlines()[0] == "time,force,force_measured,valid"
-    back = pipeline.load_estimate(parquet)
+    back = estimation.load_estimate(parquet)
     for name, values in written.items():  # CSV and Parquet hold the same numbers
         np.testing.assert_array_equal(values, back.columns[name])
     assert back.columns["valid"].dtype == bool
@@ -264,7 +264,7 @@ def test_estimate_writes_time_force_reference_valid(chain, tmp_path):
     assert 0.8 < estimate.valid.mean() < 1.0
     # the paper's metric, on the full-engagement window and over the valid span
     cut_error = error_std(estimate, tuple(cut.meta.extra["cut_window"]))
-    _, peak, span_error = pipeline.score(estimate)
+    _, peak, span_error = score(estimate)
     assert cut_error < 5.0
     assert span_error < 5.0
     assert peak > 50.0
@@ -287,7 +287,7 @@ def test_estimate_lag_compensation_matters_and_must_match_the_map(chain, tmp_pat
     lag = invoke(*args, "--friction", chain.friction, "-o", tmp_path / "lag.parquet")
     assert lag.exit_code == 0
     window = tuple(chain.cuts[0].meta.extra["cut_window"])
-    errors = {name: error_std(pipeline.load_estimate(tmp_path / f"{name}.parquet")
+    errors = {name: error_std(estimation.load_estimate(tmp_path / f"{name}.parquet")
                               .to_estimate(), window) for name in ("lag", "nolag")}
     # paper Fig. 19: phase-lag compensation lowers the error (here about 1.1 vs 6.6 N)
     assert errors["lag"] < 5.0
@@ -302,7 +302,6 @@ def test_estimate_refuses_a_map_of_another_method(chain, tmp_path):
     assert not (tmp_path / "a.csv").exists()
 
 
-@pytest.mark.skipif("kalman" not in OBSERVERS, reason="the Kalman observer is not registered")
 def test_estimate_kalman_with_its_own_friction_map(chain, tmp_path):
     fmap = tmp_path / "friction-kalman.parquet"
     made = invoke("friction", *chain.idle, "--machine", chain.machine, "--stage", chain.stage,
@@ -312,7 +311,7 @@ def test_estimate_kalman_with_its_own_friction_map(chain, tmp_path):
     result = invoke("estimate", chain.cut_files[0], "--machine", chain.machine, "--stage",
                     chain.stage, "--friction", fmap, "--method", "kalman", "-o", out)
     assert result.exit_code == 0, result.stderr
-    estimate = pipeline.load_estimate(out).to_estimate()
+    estimate = estimation.load_estimate(out).to_estimate()
     assert estimate.method == "kalman"
     assert error_std(estimate, tuple(chain.cuts[0].meta.extra["cut_window"])) < 5.0
 
@@ -327,7 +326,7 @@ def test_estimate_without_reference_or_friction(chain, tmp_path):
     assert result.exit_code == 0, result.stderr
     assert "no --friction map" in result.stderr
     assert "no reference" in result.output
-    assert list(pipeline.load_estimate(out).columns) == ["time", "force", "valid"]
+    assert list(estimation.load_estimate(out).columns) == ["time", "force", "valid"]
     # the machine file maps a reference the file lacks: refused, naming the column
     missing = invoke(*estimate_args(chain, plain), "-o", tmp_path / "x.csv")
     assert_one_error(missing, "plain.csv", "'fx_N' of signals.force not found")
@@ -376,11 +375,11 @@ def test_idle_runs_must_be_sampled_alike():
                      table_position=0.01 + t * 5e-3,
                      meta=TraceMeta(sample_period=period, source=f"ramp{period * 1e6:g}.csv"))
 
-    motion = pipeline.check_idle_trajectory([ramp(50e-6), ramp(50e-6)])
+    motion = estimation.check_idle_trajectory([ramp(50e-6), ramp(50e-6)])
     assert motion[0].feed_speed == pytest.approx(5e-3, rel=0.01)
     assert list(motion[0].ranges) == [1]
     with pytest.raises(ValueError, match=r"sampled at different periods: ramp50\.csv 50 µs"):
-        pipeline.check_idle_trajectory([ramp(50e-6), ramp(100e-6)])
+        estimation.check_idle_trajectory([ramp(50e-6), ramp(100e-6)])
 
 
 def test_estimate_usage_errors(chain, tmp_path):
@@ -505,18 +504,18 @@ def test_score_and_output_paths_edge_cases(tmp_path):
     mask = np.array([0, 1, 1, 0, 1, 1, 1, 0], dtype=bool)
     assert longest_run(mask) == (4, 7)
     assert longest_run(np.zeros(3, dtype=bool)) is None
-    paths, folder = pipeline.output_paths([Path("a/cut.csv")], tmp_path / "cut.parquet")
+    paths, folder = estimation.output_paths([Path("a/cut.csv")], tmp_path / "cut.parquet")
     assert paths == [tmp_path / "cut.parquet"]
     assert not folder
-    paths, folder = pipeline.output_paths([Path("a/x.csv"), Path("b/y.tdms")], tmp_path, "csv")
+    paths, folder = estimation.output_paths([Path("a/x.csv"), Path("b/y.tdms")], tmp_path, "csv")
     assert paths == [tmp_path / "x.force.csv", tmp_path / "y.force.csv"]
     assert folder
     with pytest.raises(ValueError, match="overwrite its input"):
-        pipeline.output_paths([tmp_path / "x.csv"], tmp_path / "x.csv")
+        estimation.output_paths([tmp_path / "x.csv"], tmp_path / "x.csv")
     trace = Trace(time=np.arange(5) * 1e-3, current=np.zeros(5), motor_angle=np.zeros(5),
                   table_position=np.zeros(5), meta=TraceMeta(sample_period=1e-3))
     with pytest.raises(ValueError, match="does not move"):
-        pipeline.feed_motion(trace)
+        estimation.feed_motion(trace)
 
 
 def test_estimate_refuses_a_trace_without_any_valid_sample(tmp_path):

@@ -18,7 +18,7 @@ from test_reporting import SECTIONS, check_page, sections
 from cutforce import cli, demo
 from cutforce.identification.stage_file import load_stage
 from cutforce.io import load_trace
-from cutforce.reporting import available_methods
+from cutforce.methods import METHODS
 from cutforce.simulation import load_preset
 from cutforce.studies import spindle_sweep_study
 
@@ -43,7 +43,7 @@ def test_demo_quick_exits_0_and_prints_the_table_and_next_steps(run):
     assert result.exit_code == 0, result.output
     text = result.stdout
     assert "estimation error std [N]" in text
-    for method in available_methods():
+    for method in tuple(METHODS):
         assert method in text
     for speed in demo.QUICK_SPEEDS:
         assert re.search(rf"^\s*{speed:g}\s", text, re.M), speed
@@ -55,7 +55,7 @@ def test_demo_quick_exits_0_and_prints_the_table_and_next_steps(run):
 
 def test_demo_writes_the_files_a_user_can_rerun_commands_on(run):
     out, _ = run
-    n_speeds, n_config = len(demo.QUICK_SPEEDS), 2 * len(available_methods())
+    n_speeds, n_config = len(demo.QUICK_SPEEDS), 2 * len(tuple(METHODS))
     for name in ("machine.toml", "stage.toml", "sweep.parquet", "errors.json", "report.html"):
         assert (out / name).is_file(), name
     assert len(list((out / "traces").glob("idle-*-run*.parquet"))) == 5 * n_speeds
@@ -94,7 +94,7 @@ def test_demo_numbers_equal_the_spindle_sweep_study(run):
     records = json.loads((out / "errors.json").read_text(encoding="utf-8"))
     study = spindle_sweep_study(
         load_preset("paper2016"), demo.QUICK_SPEEDS, stage=load_stage(out / "stage.toml"),
-        methods=available_methods(), cut_duration=demo.QUICK_DURATION, seed=demo.DEMO_SEED,
+        methods=tuple(METHODS), cut_duration=demo.QUICK_DURATION, seed=demo.DEMO_SEED,
     )
     assert len(study.records) == len(records)
     for mine, theirs in zip(records, study.records, strict=True):

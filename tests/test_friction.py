@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import dataclasses
+import json
+from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from cutforce.estimation import EstimatorDesign, EstimatorSettings, build_friction_map
 from cutforce.evaluation.synthetic import (
     BenchPlant,
     FrictionCurve,
@@ -15,8 +18,8 @@ from cutforce.evaluation.synthetic import (
     back_and_forth,
     simulate_bench,
 )
-from cutforce.friction import FrictionMap
-from cutforce.friction.map import METADATA_KEY
+from cutforce.friction import FrictionMap, FrictionProvenance, load_friction, save_friction
+from cutforce.friction.files import METADATA_KEY
 from cutforce.models import Element, MultiMassChain, Spring
 from cutforce.observers import make_observer
 from cutforce.observers._kernel import SLOW
@@ -51,6 +54,12 @@ def true_negative(x):
 REFERENCE = back_and_forth(DT, 0.0, 0.010, 0.02, 0.5)
 
 
+def from_runs(traces, discard, bin_width=BIN, **observer_options):
+    """The friction map of MEDOB with lag compensation (the defaults) from idling runs."""
+    settings = EstimatorSettings(design=EstimatorDesign(bin_width=bin_width))
+    return build_friction_map(traces, STAGE, settings, discard=discard, **observer_options)
+
+
 def idle_run(noise=None, drop=0.0, run=None, reference=REFERENCE, plant=PLANT):
     pos, neg = true_positive(GRID) - drop, true_negative(GRID) + drop
     if noise is not None:
@@ -83,7 +92,7 @@ def added(noises, drops, fmap, run):
 
 
 def test_recovers_a_known_position_dependent_friction(clean_run):
-    fmap = FrictionMap.from_idle_runs([clean_run], STAGE, discard=0, bin_width=BIN)
+    fmap = from_runs([clean_run], 0)
     c = fmap.bin_centres
     for curve, truth in ((fmap.positive, true_positive), (fmap.negative, true_negative)):
         ok = np.flatnonzero(np.isfinite(curve))
@@ -99,7 +108,7 @@ def test_recovers_a_known_position_dependent_friction(clean_run):
 
 def test_per_run_deviation_and_discard(noisy_runs):
     traces, noises, drops = noisy_runs
-    fmap = FrictionMap.from_idle_runs(traces, STAGE, discard=2, bin_width=BIN)
+    fmap = from_runs(traces, 2)
     assert fmap.runs == (1, 2, 3, 4, 5)
     assert fmap.discarded == (1, 2)
     pert = np.stack([added(noises, drops, fmap, r) for r in range(5)])
@@ -116,14 +125,14 @@ def test_per_run_deviation_and_discard(noisy_runs):
     ok = np.flatnonzero(covered[0])[1:-1]
     np.testing.assert_allclose(fmap.positive[ok], true_positive(c[ok]) + mean_kept[0, ok],
                                atol=0.1)
-    everything = FrictionMap.from_idle_runs(traces, STAGE, discard=0, bin_width=BIN)
+    everything = from_runs(traces, 0)
     shift = everything.positive[ok] - fmap.positive[ok]
     np.testing.assert_allclose(shift, pert[:, 0, ok].mean(axis=0) - mean_kept[0, ok], atol=0.1)
     assert np.mean(shift) == pytest.approx(-2 / 5 * WARMUP_DROP, abs=0.3)
 
 
 def test_compensated_idle_run_is_flat_and_standstill_is_invalid(clean_run):
-    fmap = FrictionMap.from_idle_runs([clean_run], STAGE, discard=0, bin_width=BIN)
+    fmap = from_runs([clean_run], 0)
     est = make_observer("medob", STAGE, friction=fmap).estimate(clean_run)
     # table speed at the instants the estimate describes
     shift = round(est.delay / DT)
@@ -144,7 +153,7 @@ def test_compensated_idle_run_is_flat_and_standstill_is_invalid(clean_run):
 
 
 def test_uncovered_positions_are_refused_with_the_ranges(clean_run):
-    fmap = FrictionMap.from_idle_runs([clean_run], STAGE, discard=0, bin_width=BIN)
+    fmap = from_runs([clean_run], 0)
     longer = back_and_forth(DT, 0.0, 0.012, 0.02, 0.5)
     trace = idle_run(reference=longer)
     obs = make_observer("medob", STAGE, friction=fmap)
@@ -158,14 +167,14 @@ def test_uncovered_direction_is_refused(clean_run):
     stop = int(np.flatnonzero(REFERENCE.position >= 0.010 - 1e-12)[0]) + 400
     forward = Reference(*(a[:stop] for a in (REFERENCE.position, REFERENCE.velocity,
                                               REFERENCE.acceleration)))
-    fmap = FrictionMap.from_idle_runs([idle_run(reference=forward)], STAGE, discard=0)
+    fmap = from_runs([idle_run(reference=forward)], 0)
     assert fmap.coverage(-1) is None
     with pytest.raises(ValueError, match=r"towards -x .* covers nothing"):
         make_observer("dob", STAGE, friction=fmap).estimate(clean_run)
 
 
 def test_refused_chunk_leaves_the_observer_unchanged(clean_run):
-    fmap = FrictionMap.from_idle_runs([clean_run], STAGE, discard=0, bin_width=BIN)
+    fmap = from_runs([clean_run], 0)
     obs = make_observer("medob", STAGE, friction=fmap)
     tr = clean_run
     first = obs.process(tr.current[:5000], tr.motor_angle[:5000], tr.table_position[:5000])
@@ -183,7 +192,8 @@ def test_lookup_interpolates_between_bin_centres_and_refuses_outside():
     fmap = FrictionMap(position_start=0.0, bin_width=1e-4,
                        positive=np.array([np.nan, 10.0, 20.0, 40.0, np.nan]),
                        negative=np.array([-5.0, -5.0, -7.0, np.nan, np.nan]),
-                       min_speed=1e-3, velocity_cutoff=20.0)
+                       min_speed=1e-3, velocity_cutoff=20.0,
+                       provenance=FrictionProvenance(method="medob"))
     assert fmap.coverage(1) == pytest.approx((1e-4, 4e-4))
     got = fmap.lookup([1.5e-4, 2.0e-4, 3.0e-4, 3.5e-4, 1.2e-4], 1)
     np.testing.assert_allclose(got, [10.0, 15.0, 30.0, 40.0, 10.0])
@@ -197,11 +207,11 @@ def test_lookup_interpolates_between_bin_centres_and_refuses_outside():
 
 def test_save_load_round_trip(noisy_runs, tmp_path):
     traces, _, _ = noisy_runs
-    fmap = FrictionMap.from_idle_runs(traces[:3], STAGE, discard=1, bin_width=50e-6)
-    path = fmap.save(tmp_path / "maps" / "friction.parquet")
+    fmap = from_runs(traces[:3], 1, bin_width=50e-6)
+    path = save_friction(fmap, tmp_path / "maps" / "friction.parquet")
     assert sorted(p.name for p in path.parent.iterdir()) == ["friction.parquet"]
     assert METADATA_KEY in pq.read_schema(path).metadata
-    back = FrictionMap.load(path)
+    back = load_friction(path)
     for f in dataclasses.fields(FrictionMap):
         a, b = getattr(fmap, f.name), getattr(back, f.name)
         if isinstance(a, np.ndarray):
@@ -212,14 +222,98 @@ def test_save_load_round_trip(noisy_runs, tmp_path):
     np.testing.assert_array_equal(fmap.lookup(x, 1), back.lookup(x, 1))
     pq.write_table(pq.read_table(path).replace_schema_metadata({}), tmp_path / "plain.parquet")
     with pytest.raises(ValueError, match="not a cutforce friction map"):
-        FrictionMap.load(tmp_path / "plain.parquet")
+        load_friction(tmp_path / "plain.parquet")
 
 
 def test_bad_requests(clean_run):
     with pytest.raises(ValueError, match="at least one must remain"):
-        FrictionMap.from_idle_runs([clean_run, clean_run], STAGE, discard=2)
-    with pytest.raises(ValueError, match="'friction' is set by from_idle_runs"):
-        FrictionMap.from_idle_runs([clean_run], STAGE, discard=0, friction=None)
+        from_runs([clean_run, clean_run], 2)
+    with pytest.raises(ValueError, match="'friction' is set by build_friction_map"):
+        from_runs([clean_run], 0, friction=None)
     still = simulate_bench(PLANT, DT, 2000, fine_steps=FINE)
     with pytest.raises(ValueError, match="does not move"):
-        FrictionMap.from_idle_runs([still.trace], STAGE, discard=0)
+        from_runs([still.trace], 0)
+
+
+# -- the file schema: this version's files and those of cutforce 0.1.0 --------------------------
+
+DATA = Path(__file__).parent / "data" / "friction"
+
+
+def rewrite_meta(src, dst, change):
+    """Copy a map file with its metadata changed by ``change(meta)``."""
+    table = pq.read_table(src)
+    meta = json.loads(table.schema.metadata[METADATA_KEY])
+    change(meta)
+    pq.write_table(table.replace_schema_metadata({METADATA_KEY: json.dumps(meta).encode()}),
+                   dst)
+    return dst
+
+
+def test_maps_written_by_cutforce_0_1_0_are_read_with_their_provenance():
+    # written by `cutforce demo` of cutforce 0.1.0 (format 1, an untyped info dict)
+    kalman = load_friction(DATA / "v1-07000-kalman-lag.parquet")
+    made = kalman.provenance
+    assert (kalman.method, kalman.lag_compensation) == ("kalman", True)
+    assert (made.cutoff, made.order) == (2000.0, 2)
+    assert made.motor_resolution == pytest.approx(2 * np.pi / 131072)
+    assert made.table_resolution == 20e-9
+    assert kalman.runs == (1, 2, 3, 4, 5)
+    assert kalman.discarded == (1, 2)
+    assert len(made.motions) == 5
+    assert all(m.directions == (1,) for m in made.motions)
+    assert kalman.feed_speed == pytest.approx(7e-3, rel=1e-3)  # 7000 min^-1, 2 × 30 µm
+    assert made.stage == "stage.toml"
+    assert len(made.stage_fingerprint) == 16
+    assert made.inputs[0].endswith("idle-07000-run1.parquet")
+    raw = load_friction(DATA / "v1-02000-medob-raw.parquet")
+    assert (raw.method, raw.lag_compensation) == ("medob", False)
+    assert raw.feed_speed == pytest.approx(2e-3, rel=1e-3)
+    # the map itself: lookups work on the stored curves
+    lo, hi = kalman.coverage(1)
+    assert np.all(np.isfinite(kalman.lookup(np.linspace(lo, hi, 20), 1)))
+
+
+def test_a_map_saved_again_is_format_2_and_reads_back_equal(tmp_path):
+    old = load_friction(DATA / "v1-07000-kalman-lag.parquet")
+    path = save_friction(old, tmp_path / "again.parquet")
+    assert json.loads(pq.read_schema(path).metadata[METADATA_KEY])["format"] == 2
+    again = load_friction(path)
+    assert again.provenance == old.provenance
+    np.testing.assert_array_equal(again.run_curves, old.run_curves)
+
+
+@pytest.mark.parametrize(("source", "change", "message"), [
+    ("v1-07000-kalman-lag.parquet", lambda m: m.pop("bin_width"), r"field 'bin_width'"),
+    ("v1-07000-kalman-lag.parquet", lambda m: m.pop("method"), r"field 'method' is missing"),
+    ("v1-07000-kalman-lag.parquet", lambda m: m["info"]["observer"].update(order="two"),
+     r"field 'provenance.order'"),
+    ("v1-07000-kalman-lag.parquet", lambda m: m.update(format=7), r"format 7, expected 1 or 2"),
+    ("v1-07000-kalman-lag.parquet",
+     lambda m: m["info"]["cutforce"]["feed_motion"][0]["ranges"].update(up=[0, 1]),
+     r"field 'provenance.motions.0.ranges.up'"),
+])
+def test_a_damaged_map_is_refused_naming_the_field(tmp_path, source, change, message):
+    bad = rewrite_meta(DATA / source, tmp_path / "bad.parquet", change)
+    with pytest.raises(ValueError, match=message) as info:
+        load_friction(bad)
+    assert str(info.value).startswith(f"{bad}: ")
+    assert "\n" not in str(info.value)
+
+
+def test_a_format_2_field_of_the_wrong_type_or_unknown_is_refused(tmp_path):
+    good = save_friction(load_friction(DATA / "v1-02000-medob-raw.parquet"),
+                         tmp_path / "good.parquet")
+    wrong = rewrite_meta(good, tmp_path / "wrong.parquet",
+                         lambda m: m["provenance"].update(lag_compensation="maybe"))
+    with pytest.raises(ValueError, match=r"field 'provenance.lag_compensation'"):
+        load_friction(wrong)
+    newer = rewrite_meta(good, tmp_path / "newer.parquet",
+                         lambda m: m["provenance"].update(spindle_speed=7000))
+    with pytest.raises(ValueError, match=r"'provenance.spindle_speed' is unknown"):
+        load_friction(newer)
+    with pytest.raises(ValueError, match="friction map not found"):
+        load_friction(tmp_path / "missing.parquet")
+    (tmp_path / "text.parquet").write_text("not parquet")
+    with pytest.raises(ValueError, match="cannot read friction map"):
+        load_friction(tmp_path / "text.parquet")

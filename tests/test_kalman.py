@@ -19,9 +19,9 @@ import scipy.signal
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from cutforce.estimation import EstimatorSettings, build_friction_map
 from cutforce.evaluation import comparison_filter, error_std
 from cutforce.evaluation.synthetic import BenchPlant, FrictionCurve, back_and_forth, simulate_bench
-from cutforce.friction import FrictionMap
 from cutforce.identification import identify
 from cutforce.machine import machine_from_dict
 from cutforce.models import Element, MultiMassChain, Spring
@@ -200,8 +200,8 @@ def moving_setup():
     ref = back_and_forth(DT, 0.0, 0.004, 0.02, 1.0, dwell=0.01)
     runs = [simulate_bench(plant, DT, ref.position.size, fine_steps=5, reference=ref,
                            friction=curve, run=r + 1).trace for r in range(2)]
-    maps = {m: FrictionMap.from_idle_runs(runs, STAGE, discard=0, method=m,
-                                          **({"chain": CHAIN3} if m == "kalman" else {}))
+    maps = {m: build_friction_map(runs, STAGE, EstimatorSettings(m), discard=0,
+                                  **({"chain": CHAIN3} if m == "kalman" else {}))
             for m in ("kalman", "medob")}
     n = runs[0].time.size
     load = np.repeat(8.0 * np.sin(2 * np.pi * 150.0 * runs[0].time), 5)
@@ -328,7 +328,7 @@ def paper_runs(paper):
 
 def paper_error(stage, runs, method: str, **options) -> float:
     idle, cut = runs
-    fmap = FrictionMap.from_idle_runs(idle, stage, discard=2, method=method, **options)
+    fmap = build_friction_map(idle, stage, EstimatorSettings(method), discard=2, **options)
     est = make_observer(method, stage, friction=fmap, **options).estimate(cut.without_truth())
     return error_std(est, tuple(cut.meta.extra["cut_window"]))  # against the dynamometer
 
@@ -370,7 +370,8 @@ def bandwidth_deviation(cfg, stage, chain, frequencies, speed=None) -> dict[floa
     if speed is not None:
         idle = [simulate(cfg, "idle", spindle_speed=speed, run=k).without_truth()
                 for k in range(1, 6)]
-        fmap = FrictionMap.from_idle_runs(idle, stage, discard=2, method="kalman", chain=chain)
+        fmap = build_friction_map(idle, stage, EstimatorSettings("kalman"), discard=2,
+                                  chain=chain)
         on_feed = {"spindle_speed": speed, "run": 6, "duration": cfg.trajectory.cut_duration}
     obs = make_observer("kalman", stage, chain=chain, friction=fmap)
     out = {}

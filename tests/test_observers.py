@@ -13,6 +13,7 @@ import scipy.signal
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from cutforce.estimation import build_friction_map
 from cutforce.evaluation import error_std
 from cutforce.evaluation.synthetic import (
     BenchPlant,
@@ -21,7 +22,6 @@ from cutforce.evaluation.synthetic import (
     simulate_bench,
     triangle_average,
 )
-from cutforce.friction import FrictionMap
 from cutforce.models import Element, MultiMassChain, Spring
 from cutforce.observers import (
     ForceEstimate,
@@ -236,7 +236,7 @@ def moving_setup():
     ref = back_and_forth(DT, 0.0, 0.004, 0.02, 1.0, dwell=0.01)
     runs = [simulate_bench(plant, DT, ref.position.size, fine_steps=5, reference=ref,
                            friction=curve, run=r + 1).trace for r in range(2)]
-    fmap = FrictionMap.from_idle_runs(runs, stage_for(plant), discard=0)
+    fmap = build_friction_map(runs, stage_for(plant), discard=0)
     n = runs[0].time.size
     load = np.repeat(8.0 * np.sin(2 * np.pi * 150.0 * runs[0].time), 5)
     cut = simulate_bench(plant, DT, n, fine_steps=5, reference=ref, friction=curve,

@@ -8,36 +8,28 @@ import dataclasses
 import math
 from collections import Counter
 from html.parser import HTMLParser
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from cutforce import cli, observers, pipeline
-from cutforce.evaluation import error_std
-from cutforce.friction.map import FrictionMap
+from cutforce import cli, estimation
+from cutforce.estimation import (
+    CutComparison,
+    FrictionChoice,
+    SpindleSweepRecord,
+    SpindleSweepResult,
+    compare_cut,
+    select_friction,
+)
+from cutforce.evaluation import compared_signals, error_std
+from cutforce.friction import load_friction, save_friction
 from cutforce.identification import identify, read_stage_file, save_stage
 from cutforce.identification.stage_file import load_stage
 from cutforce.io import save_trace
-from cutforce.reporting import (
-    CutComparison,
-    FrictionChoice,
-    Provenance,
-    available_methods,
-    cases,
-    compare_cut,
-    figures,
-    filtered_comparison,
-    method_available,
-    render_report,
-    select_friction,
-    write_report,
-)
-from cutforce.reporting.cli import sweep_from
-from cutforce.simulation import load_preset, simulate
-from cutforce.studies import SpindleSweepRecord, SpindleSweepResult, run_seed
-from cutforce.studies.design import catalog_machine
+from cutforce.reporting import Provenance, figures, render_report, sweep_from, write_report
+from cutforce.simulation import catalog_machine, load_preset, simulate
+from cutforce.studies import run_seed
 
 SPEED = 7000.0
 DURATION = 0.15  # s of full engagement: short, still ~35 tooth passes at 7000 min^-1
@@ -123,9 +115,8 @@ def chain(tmp_path_factory):
     maps = {}
     for method in METHODS:
         for lag in (False, True):
-            options = pipeline.observer_options(method, lag, machine)
-            maps[(method, lag)] = pipeline.build_friction_map(idle, stage, method=method,
-                                                              options=options)
+            settings = estimation.EstimatorSettings.for_machine(machine, method, lag)
+            maps[(method, lag)] = estimation.build_friction_map(idle, stage, settings)
     choices = {k: FrictionChoice(v, f"{k[0]}-{'lag' if k[1] else 'raw'}.parquet")
                for k, v in maps.items()}
     case = compare_cut(cut, stage, methods=METHODS, friction=choices, machine=machine,
@@ -176,9 +167,9 @@ def test_compare_cut_scores_every_configuration_on_logged_signals_only(chain):
     assert again.run("medob", True).error_std == medob
 
 
-def test_filtered_comparison_is_what_error_std_measures(chain):
+def test_compared_signals_are_what_error_std_measures(chain):
     for r in chain["case"].runs:
-        t, est, ref = filtered_comparison(r.estimate, chain["case"].window)
+        t, est, ref = compared_signals(r.estimate, chain["case"].window)
         assert t[0] >= chain["case"].window[0]
         assert t[-1] <= chain["case"].window[1]
         assert ref is not None
@@ -206,16 +197,6 @@ def test_select_friction_takes_only_the_map_made_for_the_estimator(chain):
     assert select_friction(maps, "medob", True, 3.0 * feed) is None  # another feed rate
     assert select_friction(maps, "medob", True, None).label == "medob-True"
     assert select_friction({}, "medob", True, feed) is None
-
-
-def test_kalman_is_offered_when_registered(monkeypatch):
-    assert ("kalman" in available_methods()) == ("kalman" in observers.OBSERVERS)
-    assert available_methods()[:3] == ("thrust", "dob", "medob")
-    assert not method_available("no-such-method")
-    # a cutforce without the registry: method_available probes make_observer instead
-    monkeypatch.setattr(cases, "observers", SimpleNamespace())
-    assert method_available("medob")
-    assert not method_available("no-such-method")
 
 
 # -- the page ---------------------------------------------------------------------------------
@@ -335,7 +316,7 @@ def user_files(chain, tmp_path_factory):
     save_trace(chain["cut"], d / "cut.parquet")  # with force_true: the report must drop it
     (d / "maps").mkdir()
     for (method, lag), fm in chain["maps"].items():
-        fm.save(d / "maps" / f"{method}-{'lag' if lag else 'raw'}.parquet")
+        save_friction(fm, d / "maps" / f"{method}-{'lag' if lag else 'raw'}.parquet")
     return d
 
 
@@ -397,7 +378,7 @@ def test_report_command_help_documents_the_interface():
 
 def test_friction_map_file_round_trip_keeps_what_selection_reads(chain, tmp_path):
     fm = chain["maps"]["medob", False]
-    loaded = FrictionMap.load(fm.save(tmp_path / "m.parquet"))
+    loaded = load_friction(save_friction(fm, tmp_path / "m.parquet"))
     got = select_friction({"m": loaded}, "medob", False, chain["case"].feed_rate)
     assert got is not None
     assert math.isclose(float(np.nansum(loaded.positive)), float(np.nansum(fm.positive)))

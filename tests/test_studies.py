@@ -24,12 +24,11 @@ from cutforce.studies import (
     BandwidthResult,
     SpindleSweepResult,
     bandwidth_study,
-    has_lags,
+    identified_stage,
     run_seed,
     sine_phasor,
     spindle_sweep_study,
 )
-from cutforce.studies.design import identified_stage
 
 #: 8 frequencies over 10–1000 Hz, three of them around the 400 Hz resonance of ``ideal``
 BANDWIDTH_FREQUENCIES = (10.0, 30.0, 100.0, 200.0, 350.0, 400.0, 450.0, 1000.0)
@@ -85,8 +84,8 @@ def test_run_seeds_are_distinct_and_independent_of_the_speed_list():
 
 
 def test_lag_compensation_follows_what_the_stage_knows():
-    assert not has_lags(nominal_stage(load_preset("ideal")))
-    assert has_lags(nominal_stage(load_preset("paper2016")))
+    assert not nominal_stage(load_preset("ideal")).has_lags
+    assert nominal_stage(load_preset("paper2016")).has_lags
 
 
 # -- bandwidth (paper Fig. 4) ------------------------------------------------------------

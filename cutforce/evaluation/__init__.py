@@ -1,18 +1,31 @@
-"""Evaluation of force estimates: comparison filter, error statistics, spectra.
-
-:mod:`cutforce.evaluation.synthetic` holds the exact linear-plant bench the tests use.
-"""
+"""Evaluation of force estimates: comparison filter, scoring window and scores, spectra."""
 
 from cutforce.evaluation.filters import comparison_filter, comparison_sos
-from cutforce.evaluation.metrics import error_std
+from cutforce.evaluation.metrics import (
+    SCORE_MARGIN,
+    Score,
+    Scores,
+    compared_signals,
+    error_std,
+    score,
+    score_estimate,
+    scoring_window,
+)
 from cutforce.evaluation.spectra import Spectrum, plot_spectrum, spectrum, tooth_pass_harmonics
 
 __all__ = [
+    "SCORE_MARGIN",
+    "Score",
+    "Scores",
     "Spectrum",
+    "compared_signals",
     "comparison_filter",
     "comparison_sos",
     "error_std",
     "plot_spectrum",
+    "score",
+    "score_estimate",
+    "scoring_window",
     "spectrum",
     "tooth_pass_harmonics",
 ]

@@ -1,60 +1,33 @@
-"""Friction map from idling tests (paper Section 4.2, Figs. 6–8).
+"""The friction map: total friction by table position and direction (paper Section 4.2).
 
 At constant feed and without cutting, the observer output of Eq. (7) is the total friction
-T̂_fric/R + F̂_fric. Several idling runs of the cutting trajectory give it as a function of
-table position and direction; the first runs (machine warming up) are discarded and the
-rest averaged. During cutting the observers subtract it by position (Eq. 7).
+T̂_fric/R + F̂_fric. A :class:`FrictionMap` holds it per position bin and direction of
+motion, with each idling run's curve and the facts of how it was made
+(:class:`~cutforce.friction.provenance.FrictionProvenance`); the observers subtract it by
+position during cutting. It is built from idling runs by
+:func:`cutforce.estimation.build_friction_map` (which runs an observer), written and read by
+:func:`~cutforce.friction.files.save_friction` and
+:func:`~cutforce.friction.files.load_friction`.
 
-Binning
--------
-Each output is paired with the position and smoothed velocity the observer used for it,
-delayed by the LPF's low-frequency group delay (whole samples) so that the filtered force
-is binned where it acted. Kept samples are those the observer marks valid and where the
-smoothed table velocity
-(first-order low-pass, ``velocity_cutoff``) is at least ``speed_fraction`` of the run's
-feed speed; its sign is the direction. Positions are binned on one uniform grid
-(``position_start + i·bin_width``); a run's curve is the mean force per bin (bins with
-fewer than ``min_samples`` samples are empty). The map is the mean of the kept runs' curves
-over the bins every kept run covers; interior gaps are filled linearly. Lookup interpolates
-linearly between bin centres and holds the edge value over the outer half bins; it
-covers, per direction, the edges of its first and last defined bins, with a tolerance of
-one bin beyond them (:data:`EDGE_TOLERANCE`).
+Lookup interpolates linearly between bin centres and holds the edge value over the outer
+half bins; it covers, per direction, the edges of its first and last defined bins, with a
+tolerance of one bin beyond them (:data:`EDGE_TOLERANCE`).
 """
 
 from __future__ import annotations
 
-import json
-import math
-import os
-from collections.abc import Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any
 
 import numpy as np
-import pyarrow as pa
-import pyarrow.parquet as pq
 
 from cutforce.friction._lookup import friction_lookup_kernel
-from cutforce.io.atomic import atomic_write
-from cutforce.stage import StageParameters
-from cutforce.trace import Trace
+from cutforce.friction.provenance import DIRECTION_LABEL, FrictionProvenance
 
-FORMAT_VERSION = 1
-METADATA_KEY = b"cutforce.friction_map"
+__all__ = ["EDGE_TOLERANCE", "FrictionMap"]
+
 #: Bins beyond the covered range where the edge value is still used without complaint: the
 #: smoothed speed crosses the keep threshold a few µm differently from run to run.
 EDGE_TOLERANCE = 1.0
-
-
-def _json_safe(value: Any) -> Any:
-    """Return ``value`` if JSON can hold it, else a short description (e.g. a chain)."""
-    if value is None or isinstance(value, bool | int | float | str):
-        return value
-    if isinstance(value, list | tuple):
-        return [_json_safe(v) for v in value]
-    n = getattr(value, "n_elements", None)
-    return f"{type(value).__name__}({n} masses)" if n is not None else type(value).__name__
 
 
 @dataclass(frozen=True)
@@ -80,8 +53,6 @@ class FrictionMap:
         Table speed [m/s] from which a position outside the map is an error (the trace's
         feed motion must be covered); slower uncovered motion (ramps at the stroke ends)
         is only flagged invalid. 0 means every uncovered moving sample is an error.
-    method : str
-        Observer used for identification.
     runs : tuple of int
         Run ids in the order given (``meta.run`` or the 1-based position).
     discarded : tuple of int
@@ -91,8 +62,9 @@ class FrictionMap:
         deviation with respect to the mean" (3.9–4.3 N). Discarded runs included.
     run_curves : ndarray, shape (n_runs, 2, n_bins)
         Each run's binned curve (``[:, 0]`` towards +x, ``[:, 1]`` towards −x).
-    info : dict
-        Provenance (observer options, feed speeds, filled bins, stage source).
+    provenance : FrictionProvenance
+        How the map was made: method, lag setting, observer LPF, per-run feed motion,
+        inputs, stage (:attr:`method` is ``provenance.method``).
     """
 
     position_start: float
@@ -101,13 +73,12 @@ class FrictionMap:
     negative: np.ndarray
     min_speed: float
     velocity_cutoff: float
-    method: str = "medob"
+    provenance: FrictionProvenance
     cover_speed: float = 0.0
     runs: tuple[int, ...] = ()
     discarded: tuple[int, ...] = ()
     per_run_deviation: np.ndarray = field(default_factory=lambda: np.zeros(0))
     run_curves: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 0)))
-    info: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         pos = np.ascontiguousarray(self.positive, dtype=np.float64)
@@ -129,6 +100,21 @@ class FrictionMap:
             self, "per_run_deviation", np.asarray(self.per_run_deviation, dtype=float)
         )
         object.__setattr__(self, "run_curves", np.asarray(self.run_curves, dtype=float))
+
+    @property
+    def method(self) -> str:
+        """Observer the map was made with (and is for)."""
+        return self.provenance.method
+
+    @property
+    def lag_compensation(self) -> bool:
+        """Phase-lag compensation setting the map was made with (and is for)."""
+        return self.provenance.lag_compensation
+
+    @property
+    def feed_speed(self) -> float | None:
+        """Mean feed speed of the kept idling runs [m/s], None if not recorded."""
+        return self.provenance.feed_speed(len(self.discarded))
 
     # -- geometry ----------------------------------------------------------------------
     @property
@@ -202,7 +188,7 @@ class FrictionMap:
         bad = friction_lookup_kernel(grid, values, x, d, out)
         if bad:
             msgs = []
-            for sign, name in ((1, "+x"), (-1, "-x")):
+            for sign, name in DIRECTION_LABEL.items():
                 sel = (np.sign(d) == sign)
                 cov = self.coverage(sign)
                 tol = EDGE_TOLERANCE * self.bin_width
@@ -217,242 +203,3 @@ class FrictionMap:
                     )
             raise ValueError("friction map does not cover the positions: " + "; ".join(msgs))
         return out
-
-    # -- identification ----------------------------------------------------------------
-    @classmethod
-    def from_idle_runs(
-        cls,
-        traces: Sequence[Trace],
-        stage: StageParameters,
-        discard: int = 2,
-        method: str = "medob",
-        bin_width: float = 100e-6,
-        *,
-        speed_fraction: float = 0.8,
-        apply_fraction: float = 0.25,
-        velocity_cutoff: float = 20.0,
-        min_samples: int = 10,
-        **observer_options: Any,
-    ) -> FrictionMap:
-        """Identify the friction map from idling runs of the cutting trajectory.
-
-        Parameters
-        ----------
-        traces : sequence of Trace
-            Idling runs in the order they were made (no cutting).
-        stage : StageParameters
-            Identified stage.
-        discard : int
-            Number of leading (warm-up) runs to leave out of the mean (paper: 2 of 5).
-        method : {"thrust", "dob", "medob", "kalman"}
-            Observer run without friction compensation.
-        bin_width : float
-            Position bin [m] (50–100 µm resolves the 5 mm lead ripple).
-        speed_fraction : float
-            Keep samples with smoothed speed >= this fraction of the run's feed speed
-            (``|meta.feed_rate|``, else the 99th percentile of the smoothed speed).
-        apply_fraction : float
-            During estimation, friction is subtracted while the smoothed speed is at least
-            this fraction of the slowest kept feed speed (the map's ``min_speed``). Lower
-            than ``speed_fraction``: at slow feeds the cutting force itself makes the table
-            speed ripple, and compensation must not switch off with it.
-        velocity_cutoff : float
-            Low-pass cutoff of the direction velocity [Hz].
-        min_samples : int
-            Fewest samples for a bin of one run to count.
-        **observer_options
-            ``cutoff``, ``order``, ``lag_compensation``, ``viscous`` of the observer.
-
-        Returns
-        -------
-        FrictionMap
-        """
-        from cutforce.observers import make_observer  # deferred: observers use this module
-
-        traces = list(traces)
-        if discard < 0:
-            raise ValueError(f"discard must be >= 0, got {discard}")
-        if len(traces) <= discard:
-            raise ValueError(f"{len(traces)} idling runs given but {discard} are to be"
-                             " discarded: at least one must remain")
-        if not bin_width > 0:
-            raise ValueError(f"bin_width must be positive, got {bin_width}")
-        if not 0 < speed_fraction <= 1:
-            raise ValueError(f"speed_fraction must lie in (0, 1], got {speed_fraction}")
-        if not 0 < apply_fraction <= speed_fraction:
-            raise ValueError(
-                f"apply_fraction must lie in (0, speed_fraction], got {apply_fraction}"
-            )
-        for bad in ("friction", "sample_period", "velocity_cutoff"):
-            if bad in observer_options:
-                raise ValueError(f"observer option {bad!r} is set by from_idle_runs")
-
-        samples, thresholds, feeds = [], [], []
-        for trace in traces:
-            obs = make_observer(method, stage, sample_period=trace.sample_period,
-                                velocity_cutoff=velocity_cutoff, **observer_options)
-            est, position, velocity = obs._estimate_with_motion(trace)
-            # the LPF output lags its input: bin it at the position it describes
-            lag = round(obs.lpf_group_delay / trace.sample_period)
-            if lag:
-                position = np.concatenate([np.full(lag, position[0]), position[:-lag]])
-                velocity = np.concatenate([np.full(lag, velocity[0]), velocity[:-lag]])
-            speed = np.abs(velocity)
-            if trace.meta.feed_rate:
-                feed = abs(float(trace.meta.feed_rate))
-            else:
-                feed = float(np.percentile(speed[est.valid], 99)) if est.valid.any() else 0.0
-            if not feed > 0:
-                raise ValueError(f"idling run {len(samples) + 1} does not move")
-            keep = est.valid & (speed >= speed_fraction * feed)
-            samples.append((position[keep], est.force[keep], np.sign(velocity[keep])))
-            thresholds.append(speed_fraction * feed)
-            feeds.append(feed)
-
-        all_pos = np.concatenate([s[0] for s in samples])
-        if all_pos.size == 0:
-            raise ValueError("no idling sample moves at the feed speed")
-        x0 = math.floor(all_pos.min() / bin_width) * bin_width
-        n_bins = math.floor((all_pos.max() - x0) / bin_width) + 1
-        curves = np.full((len(traces), 2, n_bins), np.nan)
-        for r, (pos, force, sign) in enumerate(samples):
-            idx = np.clip(((pos - x0) / bin_width).astype(np.int64), 0, n_bins - 1)
-            for row, s in ((0, 1.0), (1, -1.0)):
-                sel = sign == s
-                counts = np.bincount(idx[sel], minlength=n_bins)
-                sums = np.bincount(idx[sel], weights=force[sel], minlength=n_bins)
-                ok = counts >= min_samples
-                curves[r, row, ok] = sums[ok] / counts[ok]
-
-        kept = curves[discard:]
-        everywhere = np.all(np.isfinite(kept), axis=0)
-        mean = np.where(everywhere, np.mean(np.where(everywhere, kept, 0.0), axis=0), np.nan)
-        filled = 0
-        for row in range(2):
-            defined = np.flatnonzero(np.isfinite(mean[row]))
-            if defined.size:
-                inner = np.arange(defined[0], defined[-1] + 1)
-                gaps = inner[~np.isfinite(mean[row, inner])]
-                filled += int(gaps.size)
-                mean[row, gaps] = np.interp(gaps, defined, mean[row, defined])
-        if not np.isfinite(mean).any():
-            raise ValueError("the kept idling runs share no position bin")
-
-        diff = curves - mean[None]
-        deviation = np.array([
-            float(np.sqrt(np.nanmean(d ** 2))) if np.isfinite(d).any() else math.nan
-            for d in diff
-        ])
-        run_ids = tuple(
-            int(t.meta.run) if t.meta.run is not None else i + 1 for i, t in enumerate(traces)
-        )
-        info = {
-            "observer": {k: _json_safe(v) for k, v in observer_options.items()},
-            "speed_fraction": speed_fraction,
-            "apply_fraction": apply_fraction,
-            "feed_speeds": feeds,
-            "min_samples": min_samples,
-            "filled_bins": filled,
-            "stage_source": stage.source,
-        }
-        return cls(
-            position_start=x0,
-            bin_width=bin_width,
-            positive=mean[0],
-            negative=mean[1],
-            min_speed=apply_fraction * min(feeds[discard:]),
-            cover_speed=min(thresholds[discard:]),
-            velocity_cutoff=velocity_cutoff,
-            method=method,
-            runs=run_ids,
-            discarded=run_ids[:discard],
-            per_run_deviation=deviation,
-            run_curves=curves,
-            info=info,
-        )
-
-    # -- files -------------------------------------------------------------------------
-    def save(self, path: str | os.PathLike[str]) -> Path:
-        """Write the map as Parquet (bins as rows, facts in the schema metadata), atomically.
-
-        Parameters
-        ----------
-        path : path-like
-            Target file; written to a temporary file beside it, then renamed.
-
-        Returns
-        -------
-        Path
-        """
-        target = Path(path)
-        columns: dict[str, np.ndarray] = {
-            "position": self.bin_centres,
-            "positive": self.positive,
-            "negative": self.negative,
-        }
-        for i in range(self.run_curves.shape[0]):
-            columns[f"run{i}_positive"] = self.run_curves[i, 0]
-            columns[f"run{i}_negative"] = self.run_curves[i, 1]
-        meta = {
-            "format": FORMAT_VERSION,
-            "position_start": self.position_start,
-            "bin_width": self.bin_width,
-            "min_speed": self.min_speed,
-            "cover_speed": self.cover_speed,
-            "velocity_cutoff": self.velocity_cutoff,
-            "method": self.method,
-            "runs": list(self.runs),
-            "discarded": list(self.discarded),
-            "per_run_deviation": [None if math.isnan(v) else v for v in self.per_run_deviation],
-            "info": self.info,
-            "units": {"position": "m", "positive": "N", "negative": "N"},
-        }
-        table = pa.table(columns).replace_schema_metadata(
-            {METADATA_KEY: json.dumps(meta).encode()}
-        )
-        target.parent.mkdir(parents=True, exist_ok=True)
-        return atomic_write(target, lambda fh: pq.write_table(table, fh))
-
-    @classmethod
-    def load(cls, path: str | os.PathLike[str]) -> FrictionMap:
-        """Read a map written by :meth:`save`.
-
-        Parameters
-        ----------
-        path : path-like
-            Parquet file.
-
-        Returns
-        -------
-        FrictionMap
-        """
-        table = pq.read_table(path)
-        raw = (table.schema.metadata or {}).get(METADATA_KEY)
-        if raw is None:
-            raise ValueError(f"{path}: not a cutforce friction map (no {METADATA_KEY!r} metadata)")
-        meta = json.loads(raw)
-        if meta.get("format") != FORMAT_VERSION:
-            raise ValueError(f"{path}: friction map format {meta.get('format')!r}, expected"
-                             f" {FORMAT_VERSION}")
-        n_runs = len(meta["runs"])
-        curves = np.array([
-            [table.column(f"run{i}_positive").to_numpy(), table.column(f"run{i}_negative")
-             .to_numpy()] for i in range(n_runs)
-        ]).reshape(n_runs, 2, table.num_rows)
-        return cls(
-            position_start=float(meta["position_start"]),
-            bin_width=float(meta["bin_width"]),
-            positive=table.column("positive").to_numpy(),
-            negative=table.column("negative").to_numpy(),
-            min_speed=float(meta["min_speed"]),
-            cover_speed=float(meta.get("cover_speed", 0.0)),
-            velocity_cutoff=float(meta["velocity_cutoff"]),
-            method=str(meta["method"]),
-            runs=tuple(meta["runs"]),
-            discarded=tuple(meta["discarded"]),
-            per_run_deviation=np.array(
-                [math.nan if v is None else v for v in meta["per_run_deviation"]], dtype=float
-            ),
-            run_curves=curves,
-            info=meta.get("info", {}),
-        )

@@ -1,14 +1,16 @@
 """Streaming cutting-force observers: motor thrust, single-inertia DOB, MEDOB (Eq. 7), Kalman.
 
->>> obs = make_observer("medob", stage, cutoff=2000.0, friction=friction_map)
->>> estimate = obs.estimate(trace)          # batch
->>> obs.reset(); f = obs.process(i, th, x)  # streaming, state carried between chunks
+Build one with :func:`make_observer` (``make_observer("medob", stage, friction=fmap)``);
+``observer.estimate(trace)`` runs a whole trace, ``observer.process(current, motor_angle,
+table_position)`` the next chunk of a stream with the state carried (``reset()`` starts
+over); any chunking gives the batch result bit for bit.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
+from cutforce.methods import METHODS, get_method
 from cutforce.observers.base import ForceEstimate, ForceObserver, shift_signal
 from cutforce.observers.dob import DOBObserver
 from cutforce.observers.kalman import KalmanObserver
@@ -18,11 +20,9 @@ from cutforce.observers.thrust import ThrustObserver
 from cutforce.stage import StageParameters
 
 OBSERVERS: dict[str, type[ForceObserver]] = {
-    "thrust": ThrustObserver,
-    "dob": DOBObserver,
-    "medob": MEDOBObserver,
-    "kalman": KalmanObserver,
+    name: method.observer_class() for name, method in METHODS.items()
 }
+"""Observer class of every registered method (:data:`cutforce.methods.METHODS`)."""
 
 
 def make_observer(method: str, stage: StageParameters, **options: Any) -> ForceObserver:
@@ -30,8 +30,9 @@ def make_observer(method: str, stage: StageParameters, **options: Any) -> ForceO
 
     Parameters
     ----------
-    method : {"thrust", "dob", "medob", "kalman"}
-        Estimator.
+    method : str
+        A registered method (:data:`cutforce.methods.METHODS`: ``"thrust"``, ``"dob"``,
+        ``"medob"``, ``"kalman"``).
     stage : StageParameters
         What the estimator knows about the stage.
     **options
@@ -44,13 +45,7 @@ def make_observer(method: str, stage: StageParameters, **options: Any) -> ForceO
     -------
     ForceObserver
     """
-    try:
-        cls = OBSERVERS[method]
-    except KeyError:
-        raise ValueError(
-            f"unknown observer method {method!r}; expected one of {sorted(OBSERVERS)}"
-        ) from None
-    return cls(stage, **options)
+    return OBSERVERS[get_method(method).name](stage, **options)
 
 
 __all__ = [

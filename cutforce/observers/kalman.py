@@ -25,7 +25,7 @@ Design
   the motor-side balance. Default 0.03 A, about 1 % of a 400 W-class servo's rated
   current (a typical catalog torque-ripple figure); 0 trusts the command exactly.
 * **Friction map** from idle runs of *this* observer
-  (``FrictionMap.from_idle_runs(idle, stage, method="kalman", chain=chain)``): the filter
+  (``build_friction_map(idle, stage, EstimatorSettings("kalman"), chain=chain)``): the filter
   does not see a motor-side friction torque as Eq. (7) does, so a MEDOB map would not
   cancel what it outputs while idling.
 

@@ -26,12 +26,11 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from cutforce.evaluation import plot_spectrum, spectrum
+from cutforce.estimation import CutComparison, SpindleSweepResult
+from cutforce.evaluation import compared_signals, plot_spectrum, spectrum
 from cutforce.friction.map import FrictionMap
 from cutforce.identification.plot import plot_fit
 from cutforce.identification.result import FitResult
-from cutforce.reporting.cases import CutComparison, filtered_comparison, map_feed
-from cutforce.studies import SpindleSweepResult
 
 __all__ = [
     "DPI",
@@ -221,7 +220,7 @@ def friction_feeds_png(maps: Mapping[str, FrictionMap], dpi: int = DPI) -> bytes
     ax = fig.subplots()
     palette = [f"C{i}" for i in range(10)]
     for k, (label, fm) in enumerate(maps.items()):
-        feed = map_feed(fm)
+        feed = fm.feed_speed
         text = label if feed is None else f"{label} ({feed * 1e3:.3g} mm/s)"
         for row, _, style in _directions(fm):
             curve = fm.positive if row == 0 else fm.negative
@@ -292,7 +291,7 @@ def time_png(case: CutComparison, dpi: int = DPI) -> bytes:
         reference_drawn = False
         for lag in case.lag_settings:
             run = case.run(method, lag)
-            t, est, ref = filtered_comparison(run.estimate, span)
+            t, est, ref = compared_signals(run.estimate, span)
             if ref is not None and not reference_drawn:
                 ax.plot(t, ref, color="k", lw=1.2, label="dynamometer")
                 reference_drawn = True
@@ -354,7 +353,7 @@ def spectrum_png(case: CutComparison, dpi: int = DPI) -> bytes:
         period = est.sample_period
         f_max = min(_SPECTRUM_TOP, 0.45 / period)
         resolution = max(2.0, 2.0 / (w1 - w0))
-        _, force, ref = filtered_comparison(est, case.window, filtered=False)
+        _, force, ref = compared_signals(est, case.window, filtered=False)
         if ref is not None:
             spec_ref = spectrum(ref, period, resolution)
             plot_spectrum(ax, spec_ref, f_max=f_max, color="k", lw=1.0, label="dynamometer")

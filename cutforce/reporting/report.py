@@ -1,9 +1,7 @@
 """The HTML report: identification, friction, estimates, error over speed, provenance.
 
->>> write_report("report.html", fit=fit, stage=stage_file, friction={"7000": fmap},
-...              estimates=[compare_cut(cut, stage)], sweep_result=result,
-...              provenance=Provenance(command="cutforce demo"))
-
+``write_report("report.html", fit=fit, stage=stage_file, friction={"7000": fmap},
+estimates=[compare_cut(cut, stage)], sweep_result=result, provenance=Provenance(...))``.
 Each section appears only when its data is given; the provenance section always does. The
 page is rendered completely in memory, then written atomically: a failure anywhere leaves
 no file (and an existing report untouched).
@@ -23,14 +21,13 @@ from pathlib import Path
 import numpy as np
 
 from cutforce._version import __version__
+from cutforce.estimation import CutComparison, EstimatorDesign, SpindleSweepResult
 from cutforce.friction.map import FrictionMap
 from cutforce.identification.result import FitResult, unit_of
 from cutforce.identification.stage_file import StageFile
 from cutforce.io.atomic import atomic_write_text
-from cutforce.reporting.cases import CutComparison, map_feed, map_lag
 from cutforce.reporting.html import Cell, esc, figure, page, paragraph, section, table
 from cutforce.stage import StageParameters
-from cutforce.studies import EstimatorDesign, SpindleSweepResult
 
 __all__ = ["INFORMATION_BARRIER", "Provenance", "render_report", "versions", "write_report"]
 
@@ -230,8 +227,8 @@ def _friction(maps: Mapping[str, FrictionMap], panels: int) -> list[str]:
             text = _n(float(fm.per_run_deviation[i]))
             devs.append(Cell(f"{text} (discarded)", "muted") if run in gone else text)
         kept = [v for r, v in zip(fm.runs, fm.per_run_deviation, strict=False) if r not in gone]
-        feed = map_feed(fm)
-        rows.append([label, fm.method, _lag(map_lag(fm)),
+        feed = fm.feed_speed
+        rows.append([label, fm.method, _lag(fm.lag_compensation),
                      "-" if feed is None else f"{feed * 1e3:.4g}", *devs,
                      _n(float(np.mean(kept))) if kept else "-",
                      str(int(np.isfinite(fm.positive).sum() + np.isfinite(fm.negative).sum())),

@@ -16,6 +16,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from cutforce.machine import Machine, machine_from_dict
 from cutforce.models.chain import Element, MultiMassChain, Spring
 from cutforce.stage import StageParameters
 
@@ -278,4 +279,35 @@ def nominal_stage(config: StageConfig) -> StageParameters:
         motor_dead_time=n.motor_dead_time,
         table_dead_time=n.table_dead_time,
         source=n.source or f"nominal values of preset {config.name}",
+    )
+
+
+def catalog_machine(config: StageConfig) -> Machine:
+    """Return the machine file a user of this virtual machine would write: catalog data only.
+
+    Torque constant, screw lead, designed current-loop bandwidth and encoder resolutions
+    come from the preset's ``[nominal]`` table (its catalog part), the logging period from
+    ``[timing]``.
+    """
+    n = config.nominal
+    encoders = {
+        k: v
+        for k, v in (
+            ("motor_counts_per_rev", n.motor_counts_per_rev),
+            ("linear_resolution", n.linear_resolution),
+        )
+        if v is not None
+    }
+    return machine_from_dict(
+        {
+            "drive": {
+                "torque_constant": n.torque_constant,
+                "screw_lead": n.screw_lead,
+                "current_loop_bandwidth": n.omega_cc,
+            },
+            "encoders": encoders,
+            "signals": {"sample_period": config.timing.sample_period},
+            "name": config.name,
+        },
+        source=f"catalog of preset {config.name}",
     )

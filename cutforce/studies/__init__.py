@@ -1,15 +1,14 @@
-"""End-to-end studies with measured targets: estimation bandwidth and spindle-speed sweep.
+"""End-to-end studies on the virtual stage with measured targets (paper Figs. 4 and 19).
 
->>> from cutforce.studies import bandwidth_study, spindle_sweep_study
->>> bw = bandwidth_study("ideal")                    # paper Fig. 4
->>> bw.max_deviation("medob", 10, 1000)               # (dB, deg) from the design response
->>> sweep = spindle_sweep_study("paper2016")         # paper Figs. 12-19
->>> sweep.error(10000, "medob", lag_compensation=True)
-
-Both take ``stage=None`` (the preset's nominal stage) or identified
-:class:`~cutforce.stage.StageParameters`, and return result objects with one record per case.
+:func:`bandwidth_study` puts a sinusoidal load on a preset stage and compares each
+observer's response with its design response; :func:`spindle_sweep_study` runs the paper's
+cutting tests over spindle speed and scores every estimator against the simulated
+dynamometer. Both take ``stage=None`` (the preset's nominal stage) or identified
+:class:`~cutforce.stage.StageParameters` (:func:`identified_stage`), and return result
+objects with one record per case.
 """
 
+from cutforce.estimation import SpindleSweepRecord, SpindleSweepResult
 from cutforce.studies.bandwidth import (
     BANDWIDTH_METHODS,
     BandwidthRecord,
@@ -18,31 +17,38 @@ from cutforce.studies.bandwidth import (
     default_frequencies,
     sine_phasor,
 )
-from cutforce.studies.design import DEFAULT_DESIGN, EstimatorDesign, has_lags, run_seed
+from cutforce.studies.common import (
+    DISCARD_RUNS,
+    IDLE_RUNS,
+    identified_stage,
+    resolve_preset,
+    resolve_stage,
+    run_seed,
+)
 from cutforce.studies.spindle_sweep import (
     DEFAULT_SPINDLE_SPEEDS,
+    LAG_SETTINGS,
     SWEEP_METHODS,
-    SpindleSweepRecord,
-    SpindleSweepResult,
-    score_estimate,
     spindle_sweep_study,
 )
 
 __all__ = [
     "BANDWIDTH_METHODS",
-    "DEFAULT_DESIGN",
     "DEFAULT_SPINDLE_SPEEDS",
+    "DISCARD_RUNS",
+    "IDLE_RUNS",
+    "LAG_SETTINGS",
     "SWEEP_METHODS",
     "BandwidthRecord",
     "BandwidthResult",
-    "EstimatorDesign",
     "SpindleSweepRecord",
     "SpindleSweepResult",
     "bandwidth_study",
     "default_frequencies",
-    "has_lags",
+    "identified_stage",
+    "resolve_preset",
+    "resolve_stage",
     "run_seed",
-    "score_estimate",
     "sine_phasor",
     "spindle_sweep_study",
 ]

@@ -32,21 +32,18 @@ from typing import Any
 
 import numpy as np
 
-from cutforce.friction import FrictionMap
-from cutforce.observers import make_observer
-from cutforce.simulation import StageConfig, simulate
-from cutforce.stage import StageParameters
-from cutforce.studies.design import (
+from cutforce.estimation import (
     DEFAULT_DESIGN,
-    DISCARD_RUNS,
-    IDLE_RUNS,
     EstimatorDesign,
-    catalog_machine,
-    encoder_options,
-    has_lags,
-    resolve_preset,
-    resolve_stage,
+    EstimatorSettings,
+    build_friction_map,
 )
+from cutforce.friction import FrictionMap
+from cutforce.methods import METHODS
+from cutforce.observers import make_observer
+from cutforce.simulation import StageConfig, catalog_machine, simulate
+from cutforce.stage import StageParameters
+from cutforce.studies.common import DISCARD_RUNS, IDLE_RUNS, resolve_preset, resolve_stage
 
 __all__ = [
     "BANDWIDTH_METHODS",
@@ -57,7 +54,8 @@ __all__ = [
     "sine_phasor",
 ]
 
-BANDWIDTH_METHODS: tuple[str, ...] = ("dob", "medob", "kalman")
+BANDWIDTH_METHODS: tuple[str, ...] = tuple(m for m in METHODS if m != "thrust")
+"""The observers of Fig. 4 (and Kalman); thrust ignores inertia, so it has no bandwidth."""
 #: Fraction of the load window skipped before fitting (transients of plant and controller).
 SETTLE_FRACTION = 0.5
 
@@ -276,13 +274,13 @@ def bandwidth_study(
         Load frequencies [Hz]; default :func:`default_frequencies` (25, 10–1000 Hz).
     stage : StageParameters, optional
         What the observers know; default ``nominal_stage(preset)`` (the command line
-        defaults to the identified stage, :func:`~cutforce.studies.design.identified_stage`).
+        defaults to the identified stage, :func:`~cutforce.studies.common.identified_stage`).
     methods : sequence of str
         Observers to evaluate (``"thrust"``, ``"dob"``, ``"medob"``, ``"kalman"``).
     sine_amplitude : float
         Load amplitude [N] (paper: 10 N).
     lag_compensation : bool, optional
-        Phase-lag compensation; default on iff the stage has lags (:func:`has_lags`).
+        Phase-lag compensation; default on iff the stage has lags (``stage.has_lags``).
     spindle_speed : float, optional
         [min⁻¹]. If given, the load acts during the constant feed of this speed's cutting
         trajectory, with friction compensated from idling runs (module docstring);
@@ -311,8 +309,8 @@ def bandwidth_study(
     if not sine_amplitude > 0:
         raise ValueError(f"sine_amplitude must be positive, got {sine_amplitude}")
     methods = tuple(methods)
-    lag = has_lags(stage) if lag_compensation is None else bool(lag_compensation)
-    machine = catalog_machine(cfg)  # catalog encoder resolutions for the Kalman observer
+    lag = stage.has_lags if lag_compensation is None else bool(lag_compensation)
+    settings = EstimatorSettings.for_machine(catalog_machine(cfg), design=design)
     on_feed: dict[str, Any] = {}
     frictions: dict[str, FrictionMap | None] = dict.fromkeys(methods)
     if spindle_speed is not None:
@@ -323,24 +321,17 @@ def bandwidth_study(
             for k in range(1, IDLE_RUNS + 1)
         ]
         for m in methods:
-            frictions[m] = FrictionMap.from_idle_runs(
-                idle,
-                stage,
-                discard=DISCARD_RUNS,
-                method=m,
-                lag_compensation=lag,
-                **design.friction_options(),
-                **design.observer_options(),
+            # made without the catalog encoder resolutions the estimate below uses
+            frictions[m] = build_friction_map(
+                idle, stage, EstimatorSettings(m, lag, design), discard=DISCARD_RUNS
             )
     observers = {
         m: make_observer(
             m,
             stage,
-            lag_compensation=lag,
             friction=frictions[m],
             sample_period=cfg.timing.sample_period,
-            **design.observer_options(),
-            **encoder_options(m, machine),
+            **settings.with_method(m, lag).observer_options(),
         )
         for m in methods
     }

@@ -4,15 +4,13 @@ Per spindle speed, the paper's procedure on the virtual machine:
 
 1. five idling runs of the cutting trajectory (runs 1–5, each with its own seed);
 2. a friction map per estimator configuration from them, runs 1–2 discarded
-   (:meth:`~cutforce.friction.FrictionMap.from_idle_runs`), identified with the *same*
-   method, lag-compensation setting and LPF as the estimate it will compensate;
+   (:func:`~cutforce.estimation.friction_maps`), made with the *same* method,
+   lag-compensation setting and LPF as the estimate it will compensate;
 3. a cutting test on the same trajectory (run 6);
-4. thrust, DOB and MEDOB, each with and without phase-lag compensation, on
-   ``trace.without_truth()`` with the stage parameters and that friction map;
-5. the paper's Fig. 19 metric: standard deviation of (estimate − dynamometer) after the
-   8th-order 400 Hz zero-phase Butterworth on both, over the full-engagement window
-   ``meta.extra["cut_window"]`` (:func:`~cutforce.evaluation.error_std`; the dynamometer
-   is also passed through the observer's own LPF, as the paper filtered both alike).
+4. every estimator with and without phase-lag compensation on ``trace.without_truth()``,
+   scored by the paper's Fig. 19 metric over the full-engagement window
+   ``meta.extra["cut_window"]`` (:func:`~cutforce.estimation.compare_cut`, the function the
+   demo and ``cutforce report`` use too).
 
 Scoring uses ``force_measured`` (the simulated dynamometer), as the paper did; the true
 force is never read.
@@ -20,27 +18,27 @@ force is never read.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Literal
 
-import numpy as np
-
-from cutforce.evaluation import error_std
-from cutforce.friction.map import FrictionMap
-from cutforce.observers import ForceEstimate, make_observer
-from cutforce.simulation import StageConfig, simulate
-from cutforce.stage import StageParameters
-from cutforce.studies.design import (
+from cutforce.estimation import (
     DEFAULT_DESIGN,
+    EstimatorDesign,
+    EstimatorSettings,
+    FrictionChoice,
+    SpindleSweepRecord,
+    SpindleSweepResult,
+    compare_cut,
+    friction_maps,
+)
+from cutforce.methods import METHODS
+from cutforce.simulation import StageConfig, catalog_machine, simulate
+from cutforce.stage import StageParameters
+from cutforce.studies.common import (
     DISCARD_RUNS,
     IDLE_RUNS,
-    EstimatorDesign,
-    catalog_machine,
-    encoder_options,
     resolve_preset,
     resolve_stage,
     run_seed,
@@ -49,193 +47,17 @@ from cutforce.trace import Trace
 
 __all__ = [
     "DEFAULT_SPINDLE_SPEEDS",
-    "DISCARD_RUNS",
-    "IDLE_RUNS",
     "LAG_SETTINGS",
     "SWEEP_METHODS",
     "SpindleSweepRecord",
     "SpindleSweepResult",
-    "score_estimate",
     "spindle_sweep_study",
 ]
 
 #: Paper Table 2 range, the speeds of Figs. 12–19 [min⁻¹].
 DEFAULT_SPINDLE_SPEEDS: tuple[float, ...] = (1000.0, 2000.0, 4000.0, 7000.0, 10000.0, 12000.0)
-SWEEP_METHODS: tuple[str, ...] = ("thrust", "dob", "medob", "kalman")
+SWEEP_METHODS: tuple[str, ...] = tuple(METHODS)
 LAG_SETTINGS: tuple[bool, ...] = (False, True)
-
-
-@dataclass(frozen=True)
-class SpindleSweepRecord:
-    """Accuracy of one estimator configuration at one spindle speed.
-
-    Parameters
-    ----------
-    spindle_speed : float
-        [min⁻¹].
-    method : str
-        ``"thrust"``, ``"dob"``, ``"medob"`` or ``"kalman"``.
-    lag_compensation : bool
-        Phase-lag compensation on (paper Fig. 9).
-    error_std : float
-        Std of (estimate − dynamometer), both filtered, over the cut window [N] (Fig. 19).
-    estimate_std : float
-        Std of the filtered estimate over the same window [N].
-    reference_std : float
-        Std of the filtered dynamometer force over the same window [N].
-    tooth_pass_frequency : float
-        Spindle speed / 60 · flutes [Hz].
-    friction_deviation : tuple of float
-        The friction map's ``per_run_deviation`` [N], runs 1..5 (the paper's run-to-run
-        repeatability; runs 1–2 are the discarded warm-up runs).
-    cut_window : (float, float)
-        Full-engagement window [s].
-    """
-
-    spindle_speed: float
-    method: str
-    lag_compensation: bool
-    error_std: float
-    estimate_std: float
-    reference_std: float
-    tooth_pass_frequency: float
-    friction_deviation: tuple[float, ...]
-    cut_window: tuple[float, float]
-
-    @property
-    def kept_friction_deviation(self) -> float:
-        """Mean per-run friction deviation of the kept runs [N] (paper: 3.85–4.32 N)."""
-        kept = self.friction_deviation[DISCARD_RUNS:]
-        return float(np.mean(kept)) if kept else math.nan
-
-    def to_dict(self) -> dict[str, Any]:
-        """Return the record as a JSON-serialisable dictionary."""
-        out = dataclasses.asdict(self)
-        out["friction_deviation"] = list(self.friction_deviation)
-        out["cut_window"] = list(self.cut_window)
-        out["kept_friction_deviation"] = self.kept_friction_deviation
-        return out
-
-
-@dataclass(frozen=True)
-class SpindleSweepResult:
-    """All records of one spindle-speed sweep, ordered by speed, lag setting, method.
-
-    Parameters
-    ----------
-    preset : str
-        Simulator preset name.
-    records : tuple of SpindleSweepRecord
-        One per (speed, lag setting, method).
-    cut_duration : float or None
-        Full-engagement time of each run [s] (None: the preset's default).
-    seed : int
-        Base seed (per-run seeds from :func:`~cutforce.studies.design.run_seed`).
-    design : EstimatorDesign
-        Observer LPF and friction-map choices.
-    stage_source : str
-        Where the stage parameters came from.
-    elapsed : float
-        Wall-clock time of the study [s] (informational).
-    match_lpf : bool
-        Whether the reference also passed the observer's low-pass (:func:`score_estimate`).
-    """
-
-    preset: str
-    records: tuple[SpindleSweepRecord, ...]
-    cut_duration: float | None
-    seed: int
-    design: EstimatorDesign = DEFAULT_DESIGN
-    stage_source: str = ""
-    elapsed: float = field(default=0.0, compare=False)
-    match_lpf: bool = True
-
-    @property
-    def spindle_speeds(self) -> tuple[float, ...]:
-        """Speeds in record order [min⁻¹]."""
-        return tuple(dict.fromkeys(r.spindle_speed for r in self.records))
-
-    @property
-    def methods(self) -> tuple[str, ...]:
-        """Methods in record order."""
-        return tuple(dict.fromkeys(r.method for r in self.records))
-
-    def record(
-        self, spindle_speed: float, method: str, lag_compensation: bool = True
-    ) -> SpindleSweepRecord:
-        """Return the record of one case.
-
-        Parameters
-        ----------
-        spindle_speed : float
-            [min⁻¹].
-        method : str
-            Estimator.
-        lag_compensation : bool
-            Lag-compensation setting.
-
-        Returns
-        -------
-        SpindleSweepRecord
-        """
-        for r in self.records:
-            if (
-                math.isclose(r.spindle_speed, spindle_speed)
-                and r.method == method
-                and r.lag_compensation == lag_compensation
-            ):
-                return r
-        raise KeyError(
-            f"no record for {spindle_speed:g} min^-1, {method}, lag_compensation={lag_compensation}"
-        )
-
-    def error(self, spindle_speed: float, method: str, lag_compensation: bool = True) -> float:
-        """Error std [N] of one case (see :meth:`record`)."""
-        return self.record(spindle_speed, method, lag_compensation).error_std
-
-    def to_records(self) -> list[dict[str, Any]]:
-        """Return one JSON-serialisable dictionary per case (study facts included)."""
-        common = {
-            "study": "spindle-sweep",
-            "preset": self.preset,
-            "cut_duration": self.cut_duration,
-            "seed": self.seed,
-        }
-        return [{**common, **r.to_dict()} for r in self.records]
-
-
-def score_estimate(
-    estimate: ForceEstimate, window: tuple[float, float], match_lpf: bool = True
-) -> tuple[float, float, float]:
-    """Paper Fig. 19 metric plus the spreads of estimate and reference alone.
-
-    All three are computed with :func:`~cutforce.evaluation.error_std` on the same valid
-    stretch with the same filters (observer LPF on the reference, 400 Hz 8th-order
-    zero-phase Butterworth on both).
-
-    Parameters
-    ----------
-    estimate : ForceEstimate
-        Estimate carrying the dynamometer force (``force_measured``).
-    window : (float, float)
-        Scoring window [s] on the estimate's time stamps.
-    match_lpf : bool
-        Pass the reference through the observer's own low-pass too (default), so the score
-        is the error against the estimator's design response; False: the reference gets
-        the 400 Hz comparison filter only (the paper's literal procedure), so the
-        observer LPF's phase lag counts as error.
-
-    Returns
-    -------
-    (float, float, float)
-        Error std, estimate std and reference std [N].
-    """
-    zeros = np.zeros_like(estimate.force)
-    err = error_std(estimate, window, match_lpf=match_lpf)
-    est_spread = error_std(estimate, window, reference=zeros, match_lpf=match_lpf)
-    # std(0 − filtered reference) = spread of the reference
-    ref_spread = error_std(dataclasses.replace(estimate, force=zeros), window, match_lpf=match_lpf)
-    return err, est_spread, ref_spread
 
 
 def _check_speeds(speeds: Sequence[float]) -> tuple[float, ...]:
@@ -273,7 +95,7 @@ def spindle_sweep_study(
     stage : StageParameters, optional
         What the estimators know; default ``nominal_stage(preset)`` (the command line
         defaults to the stage identified from a simulated sweep, see
-        :func:`~cutforce.studies.design.identified_stage`).
+        :func:`~cutforce.studies.common.identified_stage`).
     methods : sequence of str
         Estimators.
     cut_duration : float, optional
@@ -286,7 +108,7 @@ def spindle_sweep_study(
     progress : callable, optional
         Called with the completed fraction (0..1) after each simulated run.
     match_lpf : bool
-        See :func:`score_estimate`.
+        See :func:`~cutforce.evaluation.score_estimate`.
 
     Returns
     -------
@@ -320,49 +142,21 @@ def spindle_sweep_study(
         return trace
 
     machine = catalog_machine(cfg)  # catalog encoder resolutions for the Kalman observer
+    settings = EstimatorSettings.for_machine(machine, design=design)
     records: list[SpindleSweepRecord] = []
     for speed in speeds:
         # what the machine logs: the estimators never see force_true
         idle = [simulated("idle", speed, k).without_truth() for k in range(1, IDLE_RUNS + 1)]
         cut = simulated("cut", speed, IDLE_RUNS + 1)
-        observed = cut.without_truth()
-        w0, w1 = cut.meta.extra["cut_window"]
-        for lag in LAG_SETTINGS:
-            for method in methods:
-                fmap = FrictionMap.from_idle_runs(
-                    idle,
-                    stage,
-                    discard=DISCARD_RUNS,
-                    method=method,
-                    lag_compensation=lag,
-                    **design.friction_options(),
-                    **design.observer_options(),
-                    **encoder_options(method, machine),
-                )
-                obs = make_observer(
-                    method,
-                    stage,
-                    friction=fmap,
-                    lag_compensation=lag,
-                    sample_period=observed.sample_period,
-                    **design.observer_options(),
-                    **encoder_options(method, machine),
-                )
-                est = obs.estimate(observed)
-                err, est_spread, ref_spread = score_estimate(est, (w0, w1), match_lpf)
-                records.append(
-                    SpindleSweepRecord(
-                        spindle_speed=speed,
-                        method=method,
-                        lag_compensation=lag,
-                        error_std=err,
-                        estimate_std=est_spread,
-                        reference_std=ref_spread,
-                        tooth_pass_frequency=speed / 60.0 * flutes,
-                        friction_deviation=tuple(float(v) for v in fmap.per_run_deviation),
-                        cut_window=(float(w0), float(w1)),
-                    )
-                )
+        maps = friction_maps(idle, stage, settings, methods, LAG_SETTINGS, discard=DISCARD_RUNS)
+        comparison = compare_cut(
+            cut, stage, methods=methods, lag_settings=LAG_SETTINGS,
+            friction={key: FrictionChoice(fmap, f"idling runs at {speed:g} min^-1")
+                      for key, fmap in maps.items()},
+            machine=machine, design=design, match_lpf=match_lpf,
+            spindle_speed=speed, flutes=flutes, crop=True,
+        )
+        records.extend(comparison.sweep_records())
     return SpindleSweepResult(
         preset=cfg.name,
         records=tuple(records),

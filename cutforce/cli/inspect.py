@@ -14,6 +14,7 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
+from cutforce.cli.common import fail_on_error
 from cutforce.io.mapping import ReadResult, load_signal_mapping
 from cutforce.io.readers import read_file
 from cutforce.io.validate import format_duration
@@ -101,9 +102,7 @@ def inspect_command(file: Path, machine: Path | None) -> None:
     a SINUMERIK trace XML or a TDMS file. Columns are mapped to channels by the machine file's
     [signals] table; without --machine they must be named canonically.
     """
-    from cutforce.cli import _fail_on_error  # loaded by now; avoids an import cycle
-
-    with _fail_on_error():
+    with fail_on_error():
         mapping = load_signal_mapping(machine) if machine is not None else None
         result = read_file(file, mapping, allow_gaps=True)
         console = Console()

@@ -7,86 +7,26 @@ table goes to stdout. Progress goes to stderr.
 
 from __future__ import annotations
 
-import json
 import math
-import re
-from typing import Any
 
 import click
-import numpy as np
 from rich import box
 from rich.console import Console
 from rich.table import Table
 
-from cutforce.studies.bandwidth import BandwidthResult, bandwidth_study, default_frequencies
-from cutforce.studies.design import identified_stage, resolve_preset
-from cutforce.studies.spindle_sweep import (
+from cutforce.cli.common import TraceProgress, dump_records, fail_on_error, numbers_option
+from cutforce.estimation import SpindleSweepResult
+from cutforce.studies import (
     DEFAULT_SPINDLE_SPEEDS,
-    SpindleSweepResult,
+    BandwidthResult,
+    bandwidth_study,
+    default_frequencies,
+    identified_stage,
+    resolve_preset,
     spindle_sweep_study,
 )
 
-__all__ = ["bandwidth_table", "parse_numbers", "spindle_sweep_table", "study"]
-
-
-def parse_numbers(text: str, name: str = "value") -> list[float]:
-    """Parse ``"1000,2000 4000"`` (commas and/or spaces) into positive finite floats.
-
-    Parameters
-    ----------
-    text : str
-        The option value.
-    name : str
-        What the numbers are, for the error message.
-
-    Returns
-    -------
-    list of float
-
-    Raises
-    ------
-    click.BadParameter
-        If a token is not a positive finite number or nothing is given.
-    """
-    tokens = [t for t in re.split(r"[,\s]+", text.strip()) if t]
-    out = []
-    for token in tokens:
-        try:
-            value = float(token)
-        except ValueError:
-            raise click.BadParameter(f"{token!r} is not a number") from None
-        if not (value > 0 and math.isfinite(value)):
-            raise click.BadParameter(f"{name} must be positive, got {token}")
-        out.append(value)
-    if not out:
-        raise click.BadParameter(f"give at least one {name}")
-    return out
-
-
-def _numbers_option(name: str) -> Any:
-    def convert(ctx: click.Context, param: click.Parameter, value: str | None) -> Any:
-        return None if value is None else parse_numbers(value, name)
-
-    return convert
-
-
-def _jsonable(value: Any) -> Any:
-    """Plain JSON values; NaN and inf (not JSON) become null."""
-    if isinstance(value, dict):
-        return {k: _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
-
-def _dump(records: list[dict[str, Any]]) -> str:
-    """Return a JSON array with one record per line (parse it whole or line by line)."""
-    lines = [json.dumps(_jsonable(r), allow_nan=False) for r in records]
-    return "[\n" + ",\n".join(lines) + "\n]"
+__all__ = ["bandwidth_table", "spindle_sweep_table", "study"]
 
 
 def _cell(db: float, deg: float) -> str:
@@ -219,7 +159,7 @@ def study() -> None:
 )
 @click.option(
     "--frequencies",
-    callback=_numbers_option("frequency"),
+    callback=numbers_option("frequency"),
     help="Load frequencies [Hz], comma-separated (default: 25 log-spaced, 10-1000).",
 )
 @click.option(
@@ -246,10 +186,8 @@ def bandwidth_command(
     as_json: bool,
 ) -> None:
     """Amplitude and phase of DOB, MEDOB and Kalman under a sinusoidal load (paper Fig. 4)."""
-    from cutforce.cli import TraceProgress, _fail_on_error  # loaded by now; avoids a cycle
-
     freqs = default_frequencies() if frequencies is None else frequencies
-    with _fail_on_error():
+    with fail_on_error():
         cfg = resolve_preset(preset)
         stage = identified_stage(cfg, seed=seed) if stage_source == "identified" else None
         with TraceProgress(Console(stderr=True), "bandwidth study") as progress:
@@ -262,7 +200,7 @@ def bandwidth_command(
                 progress=progress,
             )
         if as_json:
-            click.echo(_dump(result.to_records()))
+            click.echo(dump_records(result.to_records()))
         else:
             Console().print(bandwidth_table(result))
 
@@ -273,7 +211,7 @@ def bandwidth_command(
 )
 @click.option(
     "--speeds",
-    callback=_numbers_option("spindle speed"),
+    callback=numbers_option("spindle speed"),
     help="Spindle speeds [min^-1], comma-separated "
     f"(default: {','.join(f'{s:g}' for s in DEFAULT_SPINDLE_SPEEDS)}).",
 )
@@ -309,9 +247,7 @@ def spindle_sweep_command(
     as_json: bool,
 ) -> None:
     """Error std of thrust, DOB, MEDOB and Kalman over spindle speed (paper Figs. 12-19)."""
-    from cutforce.cli import TraceProgress, _fail_on_error  # loaded by now; avoids a cycle
-
-    with _fail_on_error():
+    with fail_on_error():
         cfg = resolve_preset(preset)
         stage = identified_stage(cfg, seed=seed) if stage_source == "identified" else None
         with TraceProgress(Console(stderr=True), "spindle sweep") as progress:
@@ -325,6 +261,6 @@ def spindle_sweep_command(
                 match_lpf=not strict,
             )
         if as_json:
-            click.echo(_dump(result.to_records()))
+            click.echo(dump_records(result.to_records()))
         else:
             Console().print(spindle_sweep_table(result))

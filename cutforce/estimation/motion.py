@@ -10,18 +10,15 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 import scipy.signal
 
-from cutforce.studies.design import DEFAULT_DESIGN
+from cutforce.estimation.design import DEFAULT_DESIGN
+from cutforce.friction.provenance import DIRECTION_LABEL, FeedMotion
 from cutforce.trace import Trace
 
-__all__ = [
-    "DIRECTION_LABEL", "FEED_TOLERANCE", "TRAJECTORY_OVERLAP", "FeedMotion",
-    "check_idle_trajectory", "feed_motion",
-]  # fmt: skip
+__all__ = ["FEED_TOLERANCE", "TRAJECTORY_OVERLAP", "check_idle_trajectory", "feed_motion"]
 
 TRAJECTORY_OVERLAP = 0.5
 """Idle runs share a trajectory if, per direction, the positions all runs pass at feed
@@ -33,27 +30,6 @@ FEED_TOLERANCE = 0.2
 _FEED_PERCENTILE = 99.0
 _MIN_TRAVEL = 10e-6  # m: a run that travels less does not move
 _MIN_DIRECTION_SHARE = 0.05
-
-DIRECTION_LABEL = {1: "+x", -1: "-x"}
-"""Name of each direction of travel (+1, −1), in messages and friction-map records."""
-
-
-@dataclass(frozen=True)
-class FeedMotion:
-    """Where and how fast a trace moves at feed.
-
-    Parameters
-    ----------
-    feed_speed : float
-        [m/s]: median of the smoothed table speed where it exceeds half its 99th
-        percentile (the cruise speed, robust to the speed ripple of cutting).
-    ranges : dict of int to (float, float)
-        Direction (+1, −1) → positions [m] passed at feed: at >= 80 % of the 99th
-        percentile of the speed, as the friction map bins them.
-    """
-
-    feed_speed: float
-    ranges: dict[int, tuple[float, float]]
 
 
 def feed_motion(

@@ -6,45 +6,25 @@ Exit codes follow :mod:`cutforce.cli`: 0 on success, 1 when identification fails
 
 from __future__ import annotations
 
-import contextlib
 import math
-from collections.abc import Iterator
 from pathlib import Path
 
 import click
 from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
-from rich.text import Text
 
-from cutforce.identification.fit import identify as run_identification
-from cutforce.identification.frf import DEFAULT_COHERENCE_THRESHOLD
-from cutforce.identification.result import FitResult, unit_of
-from cutforce.identification.stage_file import save_stage
-from cutforce.io import read_any
+from cutforce.cli.common import fail_on_error, stderr
+from cutforce.estimation import read_trace
+from cutforce.identification import DEFAULT_COHERENCE_THRESHOLD, FitResult, save_stage
+from cutforce.identification import identify as run_identification
+from cutforce.identification.result import unit_of
 from cutforce.machine import load_machine
 
 __all__ = ["identify", "summary_tables"]
 
 # display units at the edge: dead times in ms, everything else SI
 _DISPLAY = {"s": ("ms", 1e3)}
-
-
-def _stderr() -> Console:
-    return Console(stderr=True)
-
-
-@contextlib.contextmanager
-def _fail_on_error() -> Iterator[None]:
-    """Turn a ValueError or OSError into one red line on stderr and exit code 1."""
-    try:
-        yield
-    except (ValueError, OSError) as exc:
-        message = " ".join(str(exc).split()) or type(exc).__name__
-        _stderr().print(
-            Text("error: ", style="bold red") + Text(message, style="red"), soft_wrap=True
-        )
-        raise click.exceptions.Exit(1) from exc
 
 
 def _fmt(value: float, sigma: float, unit: str) -> tuple[str, str, str, str]:
@@ -162,14 +142,14 @@ def identify(
     Estimates a_t/F_m and R·α_m/F_m, fits the model with the current-response lag and
     the dead times, prints the parameters and writes the stage file the observers load.
     """
-    with _fail_on_error():
+    with fail_on_error():
         if model != "chain" and n_masses not in (None, 2):
             raise ValueError(f"--masses {n_masses} needs --model chain")
         machine = load_machine(machine_path)
         # a sweep needs no reference force: a mapped dynamometer column may be absent
-        trace = read_any(sweep, machine.signals.model_copy(update={"force": None}))
+        trace = read_trace(sweep, machine, reference=False)
         result = run_identification(
-            trace.without_truth(), machine, model=model, n_masses=n_masses,
+            trace, machine, model=model, n_masses=n_masses,
             coherence_threshold=coherence_threshold,
         )
         path = save_stage(
@@ -180,7 +160,7 @@ def identify(
         for table in summary_tables(result, f"{sweep} → {path}"):
             console.print(table)
         if not result.success:
-            _stderr().print(f"warning: the optimizer did not converge: {result.message}")
+            stderr().print(f"warning: the optimizer did not converge: {result.message}")
         if plot_path is not None:
             from cutforce.identification.plot import plot_fit  # matplotlib only when asked
 

@@ -16,12 +16,14 @@ from typing import Any
 
 import numpy as np
 
+from cutforce.estimation.design import EstimatorSettings
+from cutforce.estimation.estimates import OUTPUT_SUFFIXES, write_estimate
+from cutforce.estimation.estimator import estimate_force
+from cutforce.estimation.motion import FEED_TOLERANCE, feed_motion
+from cutforce.evaluation.metrics import score
 from cutforce.friction.map import FrictionMap
 from cutforce.io import read_any
 from cutforce.machine import Machine
-from cutforce.pipeline.estimates import OUTPUT_SUFFIXES, write_estimate
-from cutforce.pipeline.estimator import estimate_force, score
-from cutforce.pipeline.motion import FEED_TOLERANCE, feed_motion
 from cutforce.stage import StageParameters
 
 __all__ = ["EstimateJob", "EstimateSummary", "output_paths", "run_estimate"]
@@ -39,14 +41,11 @@ class EstimateJob:
         For the ``[signals]`` mapping.
     stage : StageParameters
         The stage.
-    method : str
-        Observer, with its ``options``
-        (:func:`~cutforce.pipeline.estimator.observer_options`).
-    options : dict
-        See ``method``.
+    settings : EstimatorSettings
+        Method, lag compensation, design, catalog encoder resolutions.
     friction : FrictionMap, optional
         Friction map (checked with
-        :func:`~cutforce.pipeline.friction.check_friction` beforehand).
+        :func:`~cutforce.estimation.friction.check_friction` beforehand).
     provenance : dict
         JSON-serialisable facts for the Parquet metadata (stage and friction files).
     """
@@ -55,8 +54,7 @@ class EstimateJob:
     output: Path
     machine: Machine
     stage: StageParameters
-    method: str
-    options: dict[str, Any]
+    settings: EstimatorSettings
     friction: FrictionMap | None = None
     provenance: dict[str, Any] = field(default_factory=dict)
 
@@ -75,7 +73,7 @@ class EstimateSummary:
         Mean and peak |F| over valid samples [N] (NaN if none).
     error_std : float
         Against the reference [N], see
-        :func:`~cutforce.pipeline.estimator.score` (NaN without reference).
+        :func:`~cutforce.evaluation.score` (NaN without reference).
     has_reference : bool
         The input has ``force_measured``.
     delay : float
@@ -104,21 +102,18 @@ def run_estimate(job: EstimateJob) -> EstimateSummary:
     """
     trace = read_any(job.source, job.machine.signals).without_truth()
     warnings = []
-    if job.friction is not None:
-        motions = job.friction.info.get("cutforce", {}).get("feed_motion", [])
-        feeds = [m["feed_speed"] for m in motions] or job.friction.info.get("feed_speeds", [])
+    made = None if job.friction is None else job.friction.feed_speed
+    if made is not None:
         try:
             speed = feed_motion(trace).feed_speed
         except ValueError:
             speed = math.nan
-        if feeds and math.isfinite(speed):
-            made = float(np.mean(feeds))
-            if abs(speed / made - 1.0) > FEED_TOLERANCE:
-                warnings.append(
-                    f"{job.source}: the table moves at {speed * 1e3:.3g} mm/s, the friction"
-                    f" map was made at {made * 1e3:.3g} mm/s (friction changes with speed)"
-                )
-    estimate = estimate_force(trace, job.stage, job.method, job.options, job.friction)
+        if math.isfinite(speed) and abs(speed / made - 1.0) > FEED_TOLERANCE:
+            warnings.append(
+                f"{job.source}: the table moves at {speed * 1e3:.3g} mm/s, the friction"
+                f" map was made at {made * 1e3:.3g} mm/s (friction changes with speed)"
+            )
+    estimate = estimate_force(trace, job.stage, job.friction, job.settings)
     if not estimate.valid.any():
         raise ValueError(
             f"{job.source}: no valid estimate in {len(estimate)} samples (too short for the"
@@ -126,11 +121,12 @@ def run_estimate(job: EstimateJob) -> EstimateSummary:
         )
     meta = {"source": str(job.source), **job.provenance}
     write_estimate(estimate, job.output, meta)
-    mean, peak, err = score(estimate)
+    scores = score(estimate)
     return EstimateSummary(
         source=str(job.source), output=str(job.output), samples=len(estimate),
-        valid=int(np.count_nonzero(estimate.valid)), force_mean=mean, force_peak=peak,
-        error_std=err, has_reference=estimate.force_measured is not None,
+        valid=int(np.count_nonzero(estimate.valid)), force_mean=scores.force_mean,
+        force_peak=scores.force_peak, error_std=scores.error_std,
+        has_reference=estimate.force_measured is not None,
         delay=estimate.delay, warnings=tuple(warnings),
     )
 

@@ -6,9 +6,8 @@ Usage::
         [--friction MAP_OR_FOLDER]... [--method thrust,dob,medob,kalman] [--lag both|on|off]
         [--window START,END] [--spindle-speed N] [--flutes Z] [--title TEXT] -o REPORT.html
 
-Exit codes follow :mod:`cutforce.cli`: 0 on success, 1 when the report cannot be made (one
-``error: ...`` line on stderr naming the file), 2 on usage errors. The report is written
-atomically: nothing is left behind when a step fails.
+One ``error: ...`` line on stderr naming the file when the report cannot be made. The
+report is written atomically: nothing is left behind when a step fails.
 """
 
 from __future__ import annotations
@@ -16,7 +15,6 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
-import shlex
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -27,61 +25,36 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from cutforce import pipeline
-from cutforce.friction.map import FrictionMap
-from cutforce.identification import DEFAULT_COHERENCE_THRESHOLD, FitResult, identify
-from cutforce.identification.stage_file import StageFile, load_stage, read_stage_file
-from cutforce.io import read_any
-from cutforce.machine import Machine, load_machine
-from cutforce.reporting.cases import (
+from cutforce.cli.common import TraceProgress, command_line, fail_on_error, stderr
+from cutforce.estimation import (
+    DEFAULT_DESIGN,
     CutComparison,
+    EstimatorSettings,
     FrictionChoice,
-    available_methods,
+    check_friction,
     compare_cut,
-    map_feed,
-    map_lag,
+    feed_motion,
+    read_trace,
     select_friction,
 )
-from cutforce.reporting.report import Provenance, write_report
+from cutforce.friction import FrictionMap, load_friction_maps
+from cutforce.identification import DEFAULT_COHERENCE_THRESHOLD, FitResult, identify
+from cutforce.identification.stage_file import StageFile, load_stage, read_stage_file
+from cutforce.machine import Machine, load_machine
+from cutforce.methods import METHODS
+from cutforce.reporting import Provenance, display_maps, sweep_from, write_report
 from cutforce.stage import StageParameters
-from cutforce.studies import DEFAULT_DESIGN, SpindleSweepRecord, SpindleSweepResult
 
-__all__ = [
-    "command_line",
-    "display_maps",
-    "error_table",
-    "load_friction_maps",
-    "report_command",
-    "sweep_from",
-]
+__all__ = ["error_table", "report_command"]
 
 _LAGS = {"both": (False, True), "on": (True,), "off": (False,)}
-
-
-def command_line(ctx: click.Context) -> str:
-    """Return the command as typed, rebuilt from the context (non-default options)."""
-    # the program is ``cutforce`` however it was invoked (python -m, a test runner)
-    words = ["cutforce", *ctx.command_path.split()[1:]]
-    for param in ctx.command.params:
-        value = ctx.params.get(param.name or "")
-        if value is None or value == param.default or value == () or value is False:
-            continue
-        if isinstance(param, click.Argument):
-            words += [str(v) for v in (value if isinstance(value, tuple) else (value,))]
-            continue
-        flag = param.opts[-1] if isinstance(param, click.Option) else str(param.name)
-        values = value if isinstance(value, tuple) else (value,)
-        for v in values:
-            words += [flag] if v is True else [flag, ",".join(map(str, v))
-                                               if isinstance(v, list | tuple) else str(v)]
-    return shlex.join(words)
 
 
 def _methods(ctx: click.Context, param: click.Parameter, value: str | None) -> Any:
     if value is None:
         return None
     names = [m for m in (t.strip() for t in value.replace(" ", ",").split(",")) if m]
-    known = available_methods()
+    known = tuple(METHODS)
     bad = [m for m in names if m not in known]
     if bad or not names:
         raise click.BadParameter(f"unknown method(s) {', '.join(bad) or '(none)'}; choose from"
@@ -102,47 +75,17 @@ def _window(ctx: click.Context, param: click.Parameter, value: str | None) -> An
     return (start, end)
 
 
-def load_friction_maps(paths: Sequence[Path]) -> dict[str, FrictionMap]:
-    """Read friction maps: files, or folders whose ``*.parquet`` files are all maps.
-
-    Parameters
-    ----------
-    paths : sequence of Path
-        Map files or folders.
-
-    Returns
-    -------
-    dict of str to FrictionMap
-        File name as given → map, in the order given (folders sorted by name).
-
-    Raises
-    ------
-    ValueError
-        If a file is not a friction map, or a folder holds none.
-    """
-    maps: dict[str, FrictionMap] = {}
-    for path in paths:
-        if path.is_dir():
-            found = sorted(path.glob("*.parquet"))
-            if not found:
-                raise ValueError(f"{path}: folder holds no friction map (*.parquet)")
-            for f in found:
-                maps[str(f)] = pipeline.load_friction(f)
-        else:
-            maps[str(path)] = pipeline.load_friction(path)
-    return maps
-
-
 def _configurations(
     maps: dict[str, FrictionMap], methods: tuple[str, ...] | None, lag: str | None
 ) -> tuple[tuple[str, ...], tuple[bool, ...]]:
     """Methods and lag settings: as asked, else those the maps were made for, else all."""
     if methods is None:
         found = tuple(dict.fromkeys(fm.method for fm in maps.values()))
-        methods = tuple(m for m in available_methods() if m in found) if maps else None
-        methods = methods or available_methods()
+        methods = tuple(m for m in METHODS if m in found) if maps else None
+        methods = methods or tuple(METHODS)
     if lag is None:
-        lags = tuple(sorted({map_lag(fm) for fm in maps.values()})) if maps else (False, True)
+        lags = (tuple(sorted({fm.lag_compensation for fm in maps.values()})) if maps
+                else (False, True))
     else:
         lags = _LAGS[lag]
     return methods, lags
@@ -165,8 +108,8 @@ def _choices(
         choice = select_friction(maps, method, lag, feed)
         if choice is None:
             have = "; ".join(
-                f"{Path(k).name}: {fm.method}, lag {'on' if map_lag(fm) else 'off'},"
-                f" {_mm(map_feed(fm))}" for k, fm in maps.items()
+                f"{Path(k).name}: {fm.method}, lag {'on' if fm.lag_compensation else 'off'},"
+                f" {_mm(fm.feed_speed)}" for k, fm in maps.items()
             )
             flag = "" if lag else " --no-lag-compensation"
             raise ValueError(
@@ -174,59 +117,14 @@ def _choices(
                 f" {'on' if lag else 'off'} at its feed {_mm(feed)} (maps: {have}); build one"
                 f" with cutforce friction --method {method}{flag}, or choose --method/--lag"
             )
-        options = pipeline.observer_options(method, lag, machine, DEFAULT_DESIGN)
-        notes = pipeline.check_friction(choice.friction, method, options, stage, choice.label)
+        settings = EstimatorSettings.for_machine(machine, method, lag, DEFAULT_DESIGN)
+        notes = check_friction(choice.friction, settings, stage, choice.label)
         out[(method, lag)] = dataclasses.replace(choice, note="; ".join(notes))
-    return out
-
-
-def display_maps(maps: dict[str, FrictionMap]) -> dict[str, FrictionMap]:
-    """One map per feed speed for the friction section (MEDOB, lag on, preferred).
-
-    The maps of the other estimators at the same feed show the same friction through
-    another observer; drawing them all would hide the per-run detail.
-    """
-    rank = {"medob": 0, "kalman": 1, "dob": 2, "thrust": 3}
-    groups: dict[float, list[tuple[str, FrictionMap]]] = {}
-    for label, fm in maps.items():
-        feed = map_feed(fm)
-        key = math.nan if feed is None else round(math.log(feed), 1)
-        groups.setdefault(key, []).append((label, fm))
-    out = {}
-    for items in groups.values():
-        label, fm = min(items, key=lambda kv: (rank.get(kv[1].method, 9), not map_lag(kv[1])))
-        out[label] = fm
     return out
 
 
 def _mm(feed: float | None) -> str:
     return "feed unknown" if feed is None else f"{feed * 1e3:.4g} mm/s"
-
-
-def sweep_from(cases: Sequence[CutComparison], name: str) -> SpindleSweepResult | None:
-    """Error over spindle speed from scored cuts at two or more distinct speeds, else None.
-
-    ``seed`` is −1 (not a simulated study); the friction deviation is that of the map each
-    estimate used.
-    """
-    scored = [c for c in cases if c.has_reference and c.spindle_speed is not None]
-    speeds = [c.spindle_speed for c in scored]
-    if len(set(speeds)) < 2 or len(set(speeds)) != len(speeds):
-        return None
-    records = []
-    for case in sorted(scored, key=lambda c: float(c.spindle_speed or 0.0)):
-        for r in case.runs:
-            records.append(SpindleSweepRecord(
-                spindle_speed=float(case.spindle_speed or 0.0), method=r.method,
-                lag_compensation=r.lag_compensation, error_std=float(r.error_std or math.nan),
-                estimate_std=float(r.estimate_std or math.nan),
-                reference_std=float(r.reference_std or math.nan),
-                tooth_pass_frequency=case.tooth_pass_frequency or math.nan,
-                friction_deviation=(),
-                cut_window=case.window,
-            ))
-    return SpindleSweepResult(preset=name, records=tuple(records), cut_duration=None, seed=-1,
-                              design=DEFAULT_DESIGN, stage_source="")
 
 
 def error_table(cases: Sequence[CutComparison]) -> Table:
@@ -273,7 +171,7 @@ def _refit(sweep: Path, machine: Machine, stage_file: StageFile) -> FitResult:
     ident = stage_file.identification
     model = str(ident.get("model", "dual"))
     return identify(
-        read_any(sweep, machine.signals).without_truth(), machine, model=model,
+        read_trace(sweep, machine), machine, model=model,
         n_masses=int(ident["n_masses"]) if model == "chain" and "n_masses" in ident else None,
         table_index=int(ident.get("table_index", 1)),
         segment_length=ident.get("segment_length"),
@@ -365,10 +263,8 @@ def report_command(
       cutforce report --machine d/machine.toml --stage d/stage.toml --sweep d/sweep.parquet
         --friction d/friction d/traces/cut-*.parquet -o report.html
     """  # noqa: D301 (click's \b marks paragraphs it must not rewrap)
-    from cutforce.cli import TraceProgress, _fail_on_error, _stderr  # loaded by now
-
-    err = _stderr()
-    with _fail_on_error():
+    err = stderr()
+    with fail_on_error():
         if not output.parent.is_dir():
             raise FileNotFoundError(f"{output}: directory {str(output.parent)!r} does not exist")
         machine = load_machine(machine_path)
@@ -389,9 +285,9 @@ def report_command(
         cases = []
         with TraceProgress(err, "report: estimating") as progress:
             for k, path in enumerate(cuts, start=1):
-                trace = read_any(path, machine.signals)
+                trace = read_trace(path, machine)
                 try:
-                    feed: float | None = pipeline.feed_motion(trace).feed_speed
+                    feed: float | None = feed_motion(trace).feed_speed
                 except ValueError:
                     feed = None
                 choices = _choices(path, feed, maps, use_methods, lags, machine, stage)

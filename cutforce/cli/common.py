@@ -1,0 +1,241 @@
+"""What the commands share: one-line errors, warnings, progress, parsing, JSON output.
+
+Exit codes of every command: 0 on success, 1 when the command fails (a ``ValueError`` or
+``OSError`` reported as one red ``error: ...`` line on stderr, naming the file and the column
+or row), 2 on usage errors (click's convention).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import re
+import shlex
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from types import TracebackType
+from typing import TYPE_CHECKING, Any
+
+import click
+from rich.console import Console
+from rich.text import Text
+
+if TYPE_CHECKING:
+    from rich.progress import Progress, TaskID
+
+__all__ = [
+    "TRACE_SUFFIXES",
+    "TraceProgress",
+    "check_trace_suffix",
+    "command_line",
+    "dump_records",
+    "error_line",
+    "fail_on_error",
+    "fmt",
+    "numbers_option",
+    "parse_numbers",
+    "stderr",
+    "warn",
+]
+
+TRACE_SUFFIXES: tuple[str, ...] = (".parquet", ".csv")
+"""Suffixes of the trace files cutforce writes."""
+
+
+def stderr() -> Console:
+    """Return a console on stderr (made per call, so that click's CliRunner captures it)."""
+    return Console(stderr=True)
+
+
+def error_line(exc: BaseException) -> Text:
+    """Return ``error: <message>`` in red, the message on one line."""
+    message = " ".join(str(exc).split()) or type(exc).__name__
+    return Text("error: ", style="bold red") + Text(message, style="red")
+
+
+@contextlib.contextmanager
+def fail_on_error() -> Iterator[None]:
+    """Turn a ValueError or OSError into one red line on stderr and exit code 1."""
+    try:
+        yield
+    except (ValueError, OSError) as exc:
+        stderr().print(error_line(exc), soft_wrap=True)
+        raise click.exceptions.Exit(1) from exc
+
+
+def warn(console: Console, message: str) -> None:
+    """Print ``warning: <message>`` in yellow, on one line."""
+    console.print(Text("warning: ", style="bold yellow")
+                  + Text(" ".join(message.split()), style="yellow"), soft_wrap=True)
+
+
+def fmt(value: float, spec: str = ".4g") -> str:
+    """Format a number for a table; ``-`` for NaN or inf."""
+    return "-" if not math.isfinite(value) else format(value, spec)
+
+
+def check_trace_suffix(ctx: click.Context, param: click.Parameter, value: Path) -> Path:
+    """Click callback: a trace file name must end in .parquet or .csv."""
+    if value.suffix.lower() not in TRACE_SUFFIXES:
+        raise click.BadParameter(f"{value}: file name must end in .parquet or .csv")
+    return value
+
+
+def command_line(ctx: click.Context) -> str:
+    """Return the command as typed, rebuilt from the context (non-default options)."""
+    # the program is ``cutforce`` however it was invoked (python -m, a test runner)
+    words = ["cutforce", *ctx.command_path.split()[1:]]
+    for param in ctx.command.params:
+        value = ctx.params.get(param.name or "")
+        if value is None or value == param.default or value == () or value is False:
+            continue
+        if isinstance(param, click.Argument):
+            words += [str(v) for v in (value if isinstance(value, tuple) else (value,))]
+            continue
+        flag = param.opts[-1] if isinstance(param, click.Option) else str(param.name)
+        values = value if isinstance(value, tuple) else (value,)
+        for v in values:
+            words += [flag] if v is True else [flag, ",".join(map(str, v))
+                                               if isinstance(v, list | tuple) else str(v)]
+    return shlex.join(words)
+
+
+def parse_numbers(text: str, name: str = "value") -> list[float]:
+    """Parse ``"1000,2000 4000"`` (commas and/or spaces) into positive finite floats.
+
+    Parameters
+    ----------
+    text : str
+        The option value.
+    name : str
+        What the numbers are, for the error message.
+
+    Returns
+    -------
+    list of float
+
+    Raises
+    ------
+    click.BadParameter
+        If a token is not a positive finite number or nothing is given.
+    """
+    tokens = [t for t in re.split(r"[,\s]+", text.strip()) if t]
+    out = []
+    for token in tokens:
+        try:
+            value = float(token)
+        except ValueError:
+            raise click.BadParameter(f"{token!r} is not a number") from None
+        if not (value > 0 and math.isfinite(value)):
+            raise click.BadParameter(f"{name} must be positive, got {token}")
+        out.append(value)
+    if not out:
+        raise click.BadParameter(f"give at least one {name}")
+    return out
+
+
+def numbers_option(name: str) -> Any:
+    """Click callback parsing a list of positive numbers (see :func:`parse_numbers`)."""
+
+    def convert(ctx: click.Context, param: click.Parameter, value: str | None) -> Any:
+        return None if value is None else parse_numbers(value, name)
+
+    return convert
+
+
+def _jsonable(value: Any) -> Any:
+    """Plain JSON values; NaN and inf (not JSON) become null."""
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if hasattr(value, "item") and callable(value.item):  # numpy scalars
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def dump_records(records: list[dict[str, Any]]) -> str:
+    """Return a JSON array with one record per line (parse it whole or line by line)."""
+    lines = [json.dumps(_jsonable(r), allow_nan=False) for r in records]
+    return "[\n" + ",\n".join(lines) + "\n]"
+
+
+class TraceProgress:
+    """Progress callback for long work: ``progress(fraction)`` with fraction in 0..1.
+
+    On a terminal it drives a transient rich progress bar. Elsewhere (a pipe, a CI log) it
+    stays silent unless the run is long, and then prints a plain line at every quarter.
+
+    Parameters
+    ----------
+    console : rich.console.Console
+        Where to draw; normally a console on stderr.
+    description : str
+        Label of the bar.
+    long_after : float
+        Seconds after which a run counts as long when the console is not a terminal.
+    """
+
+    def __init__(self, console: Console, description: str, long_after: float = 5.0) -> None:
+        self.console = console
+        self.description = description
+        self.long_after = long_after
+        self._progress: Progress | None = None
+        self._task: TaskID | None = None
+        self._start = 0.0
+        self._next_milestone = 0.25
+
+    def __enter__(self) -> TraceProgress:
+        self._start = time.monotonic()
+        if self.console.is_terminal:
+            from rich.progress import (  # deferred: only a terminal draws a bar
+                BarColumn,
+                Progress,
+                TaskProgressColumn,
+                TextColumn,
+                TimeElapsedColumn,
+                TimeRemainingColumn,
+            )
+
+            self._progress = Progress(
+                TextColumn("{task.description}"),
+                BarColumn(),
+                TaskProgressColumn(),
+                TimeElapsedColumn(),
+                TimeRemainingColumn(),
+                console=self.console,
+                transient=True,
+            )
+            self._progress.start()
+            self._task = self._progress.add_task(self.description, total=1.0)
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        if self._progress is not None:
+            self._progress.stop()
+            self._progress = None
+
+    def __call__(self, fraction: float) -> None:
+        """Report that ``fraction`` (0..1) of the work is done; out-of-range values are clipped."""
+        fraction = float(fraction)
+        if math.isnan(fraction):
+            return
+        fraction = min(max(fraction, 0.0), 1.0)
+        if self._progress is not None and self._task is not None:
+            self._progress.update(self._task, completed=fraction)
+            return
+        if fraction < self._next_milestone:
+            return
+        while self._next_milestone <= fraction:
+            self._next_milestone += 0.25
+        if time.monotonic() - self._start >= self.long_after:
+            self.console.print(f"{self.description}: {fraction:.0%}", highlight=False)

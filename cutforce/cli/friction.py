@@ -1,0 +1,145 @@
+"""``cutforce friction``: idling runs of the cutting trajectory → friction map (.parquet).
+
+Usage::
+
+    cutforce friction IDLE... --machine M.toml --stage STAGE.toml [--discard 2]
+        [--method medob] [--no-lag-compensation] -o FRICTION.parquet
+
+The runs are read with the machine file's ``[signals]`` mapping; the library behind it is
+:func:`cutforce.estimation.build_friction_map`. The map is written atomically.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import click
+from rich.console import Console
+from rich.markup import escape
+from rich.table import Table
+
+from cutforce.cli.common import TraceProgress, fail_on_error, fmt, stderr
+from cutforce.estimation.design import DISCARD_RUNS
+from cutforce.methods import METHODS
+
+if TYPE_CHECKING:
+    from cutforce.friction import FrictionMap
+
+__all__ = ["friction", "repeatability_table"]
+
+
+def _parquet_suffix(ctx: click.Context, param: click.Parameter, value: Path) -> Path:
+    if value.suffix.lower() != ".parquet":
+        raise click.BadParameter(f"{value}: a friction map is a .parquet file")
+    return value
+
+
+def _mm(span: Sequence[float] | None) -> str:
+    return "-" if span is None else f"{span[0] * 1e3:.2f}–{span[1] * 1e3:.2f}"
+
+
+def repeatability_table(fmap: FrictionMap, title: str = "") -> Table:
+    """Tabulate a friction map's runs: feed, positions, deviation from the mean.
+
+    Parameters
+    ----------
+    fmap : FrictionMap
+        A map built by :func:`cutforce.estimation.build_friction_map` (its provenance
+        names the inputs and each run's feed motion).
+    title : str
+        Table title.
+
+    Returns
+    -------
+    rich.table.Table
+        One row per run: run, file, feed [mm/s], positions at feed [mm] per direction,
+        deviation [N] (RMS over bins of run curve − map), kept or discarded.
+    """
+    inputs, motions = fmap.provenance.inputs, fmap.provenance.motions
+    kept = [d for r, d in zip(fmap.runs, fmap.per_run_deviation, strict=True)
+            if r not in fmap.discarded]
+    lag = fmap.lag_compensation
+    mean_kept = float(sum(kept) / len(kept)) if kept else math.nan
+    table = Table(
+        title=escape(title) or None,
+        caption=(
+            f"method {fmap.method}, lag compensation {'on' if lag else 'off'}, first"
+            f" {len(fmap.discarded)} run(s) discarded (warm-up); "
+            f"+x {_mm(fmap.coverage(1))} mm, −x {_mm(fmap.coverage(-1))} mm, "
+            f"bins {fmap.bin_width * 1e6:.4g} µm. Feed: 99th percentile of the smoothed"
+            " table speed; deviation: RMS over bins of (run − mean of"
+            f" the kept runs); kept runs {fmt(mean_kept, '.3g')} N"
+            " on average (paper: 3.9–4.3 N)"
+        ),
+    )
+    for name, justify in (("run", "right"), ("file", "left"), ("feed [mm/s]", "right"),
+                          ("+x at feed [mm]", "right"), ("−x at feed [mm]", "right"),
+                          ("deviation [N]", "right"), ("", "left")):
+        table.add_column(name, justify=justify, overflow="fold")  # type: ignore[arg-type]
+    for i, (run, deviation) in enumerate(zip(fmap.runs, fmap.per_run_deviation, strict=True)):
+        motion = motions[i] if i < len(motions) else None
+        feed = math.nan if motion is None else motion.feed_speed
+        ranges = {} if motion is None else motion.ranges
+        table.add_row(
+            str(run), escape(inputs[i]) if i < len(inputs) else "",
+            fmt(feed * 1e3), _mm(ranges.get(1)), _mm(ranges.get(-1)),
+            fmt(float(deviation), ".3g"),
+            "discarded" if run in fmap.discarded else "kept",
+        )
+    return table
+
+
+@click.command("friction")
+@click.argument("idle", nargs=-1, required=True, type=click.Path(path_type=Path))
+@click.option("--machine", "machine_path", required=True,
+              type=click.Path(dir_okay=False, path_type=Path),
+              help="Machine file (TOML): catalog values and the [signals] column mapping.")
+@click.option("--stage", "stage_path", required=True,
+              type=click.Path(dir_okay=False, path_type=Path),
+              help="Stage file written by cutforce identify.")
+@click.option("--discard", type=click.IntRange(min=0), default=DISCARD_RUNS, show_default=True,
+              help="Leading (warm-up) runs left out of the mean.")
+@click.option("--method", type=click.Choice(tuple(METHODS)), default="medob", show_default=True,
+              help="Observer the map is made for; estimate with the same.")
+@click.option("--no-lag-compensation", "no_lag", is_flag=True,
+              help="Make the map for estimates without phase-lag compensation.")
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path),
+              callback=_parquet_suffix, help="Friction map to write (.parquet).")
+def friction(
+    idle: tuple[Path, ...],
+    machine_path: Path,
+    stage_path: Path,
+    discard: int,
+    method: str,
+    no_lag: bool,
+    output: Path,
+) -> None:
+    """Build the friction map from IDLE runs of the cutting trajectory (no cutting).
+
+    Give the runs in the order they were made (the first --discard ones warm the machine
+    up). They must repeat one trajectory: the same directions, overlapping positions and
+    feed speeds within 20 %. Prints each run's deviation from the mean (repeatability).
+    """
+    from cutforce.estimation import EstimatorSettings, build_friction_map, read_trace
+    from cutforce.friction import save_friction
+    from cutforce.identification.stage_file import load_stage
+    from cutforce.machine import load_machine
+
+    with fail_on_error():
+        machine = load_machine(machine_path)
+        stage = load_stage(stage_path, machine)
+        if not output.parent.is_dir():
+            raise FileNotFoundError(f"{output}: directory {str(output.parent)!r} does not exist")
+        with TraceProgress(stderr(), "friction: reading idle runs") as progress:
+            traces = []
+            for k, path in enumerate(idle, start=1):
+                traces.append(read_trace(path, machine, reference=False))
+                progress(k / len(idle))
+        settings = EstimatorSettings.for_machine(machine, method, not no_lag)
+        fmap = build_friction_map(traces, stage, settings, discard=discard,
+                                  stage_label=str(stage_path))
+        path = save_friction(fmap, output)
+        Console().print(repeatability_table(fmap, f"friction map {path}"))

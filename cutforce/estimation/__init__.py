@@ -1,0 +1,73 @@
+"""From logged traces to force estimates: the estimator's design, friction maps, files, jobs.
+
+The layer between the observers and the applications (commands, studies, demo, report),
+one module per step:
+
+* :mod:`~cutforce.estimation.design`: the designer's fixed choices (:class:`EstimatorDesign`,
+  :data:`DEFAULT_DESIGN`: observer LPF, friction bins, speed thresholds) and the settings
+  of one estimate (:class:`EstimatorSettings`: method, lag compensation, catalog encoder
+  resolutions).
+* :mod:`~cutforce.estimation.reading`: traces read with the machine file's ``[signals]``
+  mapping (:func:`read_trace`).
+* :mod:`~cutforce.estimation.motion`: where and how fast a trace moves at feed
+  (:func:`feed_motion`); idle runs must repeat one trajectory (:func:`check_idle_trajectory`).
+* :mod:`~cutforce.estimation.friction`: friction maps from idling runs
+  (:func:`build_friction_map`, which runs the estimate's observer), the check that a map
+  serves an estimate (:func:`check_friction`) and the choice among several
+  (:func:`select_friction`).
+* :mod:`~cutforce.estimation.estimator`: one trace through the observer
+  (:func:`estimate_force`).
+* :mod:`~cutforce.estimation.compare`: one cut with every method and lag setting, scored
+  (:func:`compare_cut`); :mod:`~cutforce.estimation.sweep`: the error over spindle speed.
+* :mod:`~cutforce.estimation.estimates`: estimate files (:func:`write_estimate`,
+  :func:`load_estimate`; the layout is documented there).
+* :mod:`~cutforce.estimation.jobs`: one input, one output file per batch task
+  (:func:`run_estimate`, for :mod:`cutforce.batch`).
+
+Every public name is importable from here.
+"""
+
+from cutforce.estimation.compare import CROP_MARGIN, CutComparison, EstimateRun, compare_cut
+from cutforce.estimation.design import (
+    DEFAULT_DESIGN,
+    DEFAULT_SETTINGS,
+    DISCARD_RUNS,
+    EstimatorDesign,
+    EstimatorSettings,
+)
+from cutforce.estimation.estimates import (
+    ESTIMATE_METADATA_KEY,
+    OUTPUT_SUFFIXES,
+    EstimateFile,
+    load_estimate,
+    write_estimate,
+)
+from cutforce.estimation.estimator import estimate_force
+from cutforce.estimation.friction import (
+    FrictionChoice,
+    build_friction_map,
+    check_friction,
+    friction_maps,
+    select_friction,
+    stage_fingerprint,
+)
+from cutforce.estimation.jobs import EstimateJob, EstimateSummary, output_paths, run_estimate
+from cutforce.estimation.motion import (
+    FEED_TOLERANCE,
+    TRAJECTORY_OVERLAP,
+    check_idle_trajectory,
+    feed_motion,
+)
+from cutforce.estimation.reading import read_trace, read_traces
+from cutforce.estimation.sweep import SpindleSweepRecord, SpindleSweepResult
+
+__all__ = [
+    "CROP_MARGIN", "DEFAULT_DESIGN", "DEFAULT_SETTINGS", "DISCARD_RUNS",
+    "ESTIMATE_METADATA_KEY", "FEED_TOLERANCE", "OUTPUT_SUFFIXES", "TRAJECTORY_OVERLAP",
+    "CutComparison", "EstimateFile", "EstimateJob", "EstimateRun", "EstimateSummary",
+    "EstimatorDesign", "EstimatorSettings", "FrictionChoice", "SpindleSweepRecord",
+    "SpindleSweepResult", "build_friction_map", "check_friction", "check_idle_trajectory",
+    "compare_cut", "estimate_force", "feed_motion", "friction_maps", "load_estimate",
+    "output_paths", "read_trace", "read_traces", "run_estimate", "select_friction",
+    "stage_fingerprint", "write_estimate",
+]  # fmt: skip
