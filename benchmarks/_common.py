@@ -11,7 +11,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from cutforce.friction import FrictionMap
+from cutforce.friction import FrictionMap, FrictionProvenance
 
 DT = 50e-6  #: sample period of the synthetic inputs [s]
 LEAD = 0.005  #: screw lead of the synthetic stage [m]
@@ -47,5 +47,5 @@ def friction_map() -> FrictionMap:
         position_start=float(edges[0]), bin_width=100e-6,
         positive=40.0 + 5.0 * np.sin(2 * np.pi * c / LEAD),
         negative=-(35.0 + 4.0 * np.sin(2 * np.pi * c / LEAD)),
-        min_speed=2e-3, velocity_cutoff=20.0,
+        min_speed=2e-3, velocity_cutoff=20.0, provenance=FrictionProvenance(method="medob"),
     )

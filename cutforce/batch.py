@@ -1,8 +1,8 @@
 """Independent tasks on a dask.distributed cluster, or serially, with the same results.
 
->>> results = map_tasks(run_one, jobs)                              # a LocalCluster
->>> results = map_tasks(run_one, jobs, "tcp://head:8786")           # an existing cluster
->>> results = map_tasks(run_one, jobs, serial=True)                 # in this process
+``map_tasks(run_one, jobs)`` runs on a LocalCluster started for the call,
+``map_tasks(run_one, jobs, "tcp://head:8786")`` on an existing cluster,
+``map_tasks(run_one, jobs, serial=True)`` in this process.
 
 Every task is ``fn(item)`` on its own; results come back in the order of ``items``. The
 serial path and the cluster run the same function on the same item, so the results are

@@ -5,6 +5,13 @@ Each :class:`Method` names its observer class by import path, so this module loa
 loading the observers, and :func:`cutforce.observers.make_observer` imports the class when
 one is built. A new estimator is a :class:`~cutforce.observers.ForceObserver` subclass in
 ``cutforce/observers/`` plus one entry in :data:`METHODS`.
+
+>>> tuple(METHODS)
+('thrust', 'dob', 'medob', 'kalman')
+>>> PAPER_METHODS
+('thrust', 'dob', 'medob')
+>>> get_method("kalman").catalog_encoders
+True
 """
 
 from __future__ import annotations

@@ -27,9 +27,26 @@ README = Path(__file__).resolve().parents[1] / "README.md"
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("demo") / "out"
+    out = tmp_path_factory.mktemp("demo") / "cutforce-demo"
     result = CliRunner().invoke(cli.main, ["demo", "--quick", "--out", str(out)])
     return out, result
+
+
+def test_readme_python_example_runs_on_the_demo_files(run, monkeypatch, capsys):
+    out, result = run
+    assert result.exit_code == 0, result.output
+    blocks = re.findall(r"```python\n(.*?)\n```", README.read_text(encoding="utf-8"), re.S)
+    assert len(blocks) == 1
+    code = blocks[0]
+    assert len([line for line in code.splitlines() if line.strip()]) <= 11
+    monkeypatch.chdir(out.parent)  # the example reads cutforce-demo/...
+    exec(compile(code, "README.md", "exec"), {})
+    printed = capsys.readouterr().out
+    found = re.search(r"Score\(force_mean=(\S+), force_peak=(\S+), error_std=(\S+)\)", printed)
+    assert found is not None, printed
+    _, peak, error = (float(v) for v in found.groups())
+    assert 50.0 < peak < 400.0  # a 2-flute slot at 10 000 min^-1 peaks near 150 N
+    assert 0.0 < error < 5.0  # the paper's target for MEDOB up to 10 000 min^-1
 
 
 def test_readme_first_command_is_the_demo():

@@ -10,6 +10,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 import scipy.signal
+from synthetic_bench import triangle_average
 
 from cutforce.evaluation import (
     comparison_filter,
@@ -18,7 +19,6 @@ from cutforce.evaluation import (
     spectrum,
     tooth_pass_harmonics,
 )
-from cutforce.evaluation.synthetic import triangle_average
 from cutforce.observers import ForceEstimate
 
 DT = 50e-6

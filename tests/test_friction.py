@@ -9,15 +9,15 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-
-from cutforce.estimation import EstimatorDesign, EstimatorSettings, build_friction_map
-from cutforce.evaluation.synthetic import (
+from synthetic_bench import (
     BenchPlant,
     FrictionCurve,
     Reference,
     back_and_forth,
     simulate_bench,
 )
+
+from cutforce.estimation import EstimatorDesign, EstimatorSettings, build_friction_map
 from cutforce.friction import FrictionMap, FrictionProvenance, load_friction, save_friction
 from cutforce.friction.files import METADATA_KEY
 from cutforce.models import Element, MultiMassChain, Spring

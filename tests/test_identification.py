@@ -14,9 +14,9 @@ import math
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from synthetic_bench import BenchPlant, simulate_bench
 
 from cutforce import cli
-from cutforce.evaluation.synthetic import BenchPlant, simulate_bench
 from cutforce.identification import (
     FRF,
     estimate_frf,

@@ -1,7 +1,7 @@
 """Kalman force observer: analytic recovery, equivalence, noise floor, and the virtual machine.
 
 Tiers (style.md 7): exact synthetic traces of a known 3-mass chain
-(:mod:`cutforce.evaluation.synthetic`, an implementation independent of the filter's);
+(``tests/synthetic_bench.py``, an implementation independent of the filter's);
 streaming equivalence; and end-to-end on ``paper2016`` through the whole chain a user runs:
 sweep → identification (4-mass chain fit) → idling runs → friction map → cut → estimate →
 dynamometer comparison. The estimator never sees ``cfg.plant``.
@@ -18,10 +18,10 @@ import pytest
 import scipy.signal
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from synthetic_bench import BenchPlant, FrictionCurve, back_and_forth, simulate_bench
 
 from cutforce.estimation import EstimatorSettings, build_friction_map
 from cutforce.evaluation import comparison_filter, error_std
-from cutforce.evaluation.synthetic import BenchPlant, FrictionCurve, back_and_forth, simulate_bench
 from cutforce.identification import identify
 from cutforce.machine import machine_from_dict
 from cutforce.models import Element, MultiMassChain, Spring

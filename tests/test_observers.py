@@ -12,16 +12,16 @@ import scipy.linalg
 import scipy.signal
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-from cutforce.estimation import build_friction_map
-from cutforce.evaluation import error_std
-from cutforce.evaluation.synthetic import (
+from synthetic_bench import (
     BenchPlant,
     FrictionCurve,
     back_and_forth,
     simulate_bench,
     triangle_average,
 )
+
+from cutforce.estimation import build_friction_map
+from cutforce.evaluation import error_std
 from cutforce.models import Element, MultiMassChain, Spring
 from cutforce.observers import (
     ForceEstimate,

@@ -1,13 +1,11 @@
 """Identification of the stage from a swept-sine trace: FRFs, automatic fit, stage files.
 
->>> machine = load_machine("machine.toml")
->>> frf = estimate_frf(sweep, machine)          # H1, coherence, usable band
->>> fit = fit_frf(frf, machine)                  # or model="chain", n_masses=4
->>> save_stage(fit, "stage.toml")
->>> stage = load_stage("stage.toml", machine)    # StageParameters for the observers
-
-``identify(sweep, machine)`` does the first two steps in one call; ``cutforce identify``
-on the command line does all of them (:mod:`.cli`).
+The steps, each a function here: ``frf = estimate_frf(sweep, machine)`` (H1 FRFs,
+coherence, usable band), ``fit = fit_frf(frf, machine)`` (or ``model="chain"``,
+``n_masses=4``, or ``model="auto"``), ``save_stage(fit, "stage.toml")`` and
+``load_stage("stage.toml", machine)`` (the :class:`~cutforce.stage.StageParameters` the
+observers use). ``identify(sweep, machine)`` does the first two in one call;
+``cutforce identify`` on the command line does all of them.
 """
 
 from cutforce.identification.fit import COHERENCE_CAP, fit_frf, identify

@@ -90,6 +90,13 @@ def run_seed(base_seed: int, spindle_speed: float, run: int) -> int:
     -------
     int
         ``base_seed·10⁷ + 10·round(spindle_speed) + run``.
+
+    Examples
+    --------
+    >>> run_seed(0, 7000, 6)
+    70006
+    >>> run_seed(1, 12000.4, 1)
+    10120001
     """
     if base_seed < 0:
         raise ValueError(f"seed must be >= 0, got {base_seed}")

@@ -1,0 +1,31 @@
+"""Types of the public API: the names load lazily at run time (``__init__.py`` reads them here)."""
+
+from cutforce._version import __version__ as __version__
+from cutforce.estimation import DEFAULT_DESIGN as DEFAULT_DESIGN
+from cutforce.estimation import CutComparison as CutComparison
+from cutforce.estimation import EstimatorDesign as EstimatorDesign
+from cutforce.estimation import EstimatorSettings as EstimatorSettings
+from cutforce.estimation import build_friction_map as build_friction_map
+from cutforce.estimation import compare_cut as compare_cut
+from cutforce.estimation import estimate_force as estimate_force
+from cutforce.estimation import load_estimate as load_estimate
+from cutforce.estimation import read_trace as read_trace
+from cutforce.estimation import write_estimate as write_estimate
+from cutforce.evaluation import error_std as error_std
+from cutforce.evaluation import score as score
+from cutforce.evaluation import score_estimate as score_estimate
+from cutforce.friction import FrictionMap as FrictionMap
+from cutforce.friction import load_friction as load_friction
+from cutforce.friction import save_friction as save_friction
+from cutforce.identification import FitResult as FitResult
+from cutforce.identification import identify as identify
+from cutforce.identification import load_stage as load_stage
+from cutforce.identification import save_stage as save_stage
+from cutforce.machine import Machine as Machine
+from cutforce.machine import load_machine as load_machine
+from cutforce.methods import METHODS as METHODS
+from cutforce.observers import ForceEstimate as ForceEstimate
+from cutforce.observers import make_observer as make_observer
+from cutforce.stage import StageParameters as StageParameters
+from cutforce.trace import Trace as Trace
+from cutforce.trace import TraceMeta as TraceMeta
