@@ -199,6 +199,28 @@ def test_select_friction_takes_only_the_map_made_for_the_estimator(chain):
     assert select_friction({}, "medob", True, feed) is None
 
 
+def test_select_friction_takes_the_nearest_feed_not_the_first_within_tolerance(chain):
+    # `cutforce report --friction demo/friction`: the maps of 10 000 and 12 000 min^-1 are both
+    # within 20 % of a 12 000 min^-1 cut's feed; the first in file order used to win
+    fm = chain["maps"]["medob", True]
+    feed = fm.feed_speed
+
+    def at(scale):
+        made = dataclasses.replace(fm.provenance, motions=tuple(
+            dataclasses.replace(m, feed_speed=m.feed_speed * scale) for m in fm.provenance.motions))
+        return dataclasses.replace(fm, provenance=made)
+
+    slower, same = at(1.0 / 1.2), at(1.0)
+    for order in ({"10000": slower, "12000": same}, {"12000": same, "10000": slower}):
+        assert select_friction(order, "medob", True, feed).label == "12000"
+    assert select_friction({"10000": slower, "12000": same}, "medob", True,
+                           0.9 * feed).label == "10000"  # nearer 10 000's feed
+    unknown = dataclasses.replace(fm, provenance=dataclasses.replace(
+        fm.provenance, motions=(), feed_speeds=()))
+    assert select_friction({"?": unknown, "10000": slower}, "medob", True, feed).label == "10000"
+    assert select_friction({"?": unknown}, "medob", True, feed).label == "?"
+
+
 # -- the page ---------------------------------------------------------------------------------
 
 

@@ -322,8 +322,10 @@ def select_friction(
 
     A map serves only its own method and lag setting (:func:`check_friction`); friction
     changes with speed, so its feed must lie within
-    :data:`~cutforce.estimation.motion.FEED_TOLERANCE` of the trace's (a map or trace that
-    does not record its feed matches any).
+    :data:`~cutforce.estimation.motion.FEED_TOLERANCE` of the trace's, and of several such
+    maps the one nearest in feed is taken (maps of neighbouring spindle speeds, e.g. 10 000
+    and 12 000 min⁻¹, are both within the tolerance). A map or trace that does not record
+    its feed matches any, after those that do.
 
     Parameters
     ----------
@@ -339,12 +341,16 @@ def select_friction(
     Returns
     -------
     FrictionChoice or None
-        The first matching map in the order given.
+        The nearest matching map; among equally near ones the first in the order given.
     """
+    best: tuple[float, str, FrictionMap] | None = None
     for label, fm in maps.items():
+        if fm.method != method or fm.lag_compensation != lag_compensation:
+            continue
         mf = fm.feed_speed
-        near = feed is None or mf is None or abs(mf - feed) <= FEED_TOLERANCE * feed
-        if fm.method == method and fm.lag_compensation == lag_compensation and near:
-            return FrictionChoice(fm, label)
-    return None
-
+        distance = math.inf if feed is None or mf is None else abs(mf - feed)
+        if math.isfinite(distance) and distance > FEED_TOLERANCE * feed:
+            continue
+        if best is None or distance < best[0]:
+            best = (distance, label, fm)
+    return None if best is None else FrictionChoice(best[2], best[1])
