@@ -321,9 +321,9 @@ def bandwidth_study(
             for k in range(1, IDLE_RUNS + 1)
         ]
         for m in methods:
-            # made without the catalog encoder resolutions the estimate below uses
+            # with the settings of the estimate below (catalog encoders included)
             frictions[m] = build_friction_map(
-                idle, stage, EstimatorSettings(m, lag, design), discard=DISCARD_RUNS
+                idle, stage, settings.with_method(m, lag), discard=DISCARD_RUNS
             )
     observers = {
         m: make_observer(
