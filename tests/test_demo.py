@@ -106,7 +106,8 @@ def test_demo_report_is_complete(run):
 
 
 def test_demo_numbers_equal_the_spindle_sweep_study(run):
-    """Files, stage file and maps on disk change nothing: same seeds, same errors."""
+    """Files, stage file and maps on disk change nothing: the demo (traces, stage and maps read
+    back from its folder) and the in-memory study give the same errors, bit for bit."""
     out, _ = run
     records = json.loads((out / "errors.json").read_text(encoding="utf-8"))
     study = spindle_sweep_study(
@@ -117,8 +118,8 @@ def test_demo_numbers_equal_the_spindle_sweep_study(run):
     for mine, theirs in zip(records, study.records, strict=True):
         assert (mine["spindle_speed"], mine["method"], mine["lag_compensation"]) == (
             theirs.spindle_speed, theirs.method, theirs.lag_compensation)
-        assert mine["error_std"] == pytest.approx(theirs.error_std, rel=1e-9, abs=1e-12)
-        assert mine["friction_deviation"] == pytest.approx(list(theirs.friction_deviation))
+        assert mine["error_std"] == theirs.error_std
+        assert mine["friction_deviation"] == list(theirs.friction_deviation)
 
 
 def test_printed_report_command_reproduces_the_demo_errors(run, tmp_path):

@@ -14,8 +14,8 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
+import click
 import pytest
-from click.utils import make_default_short_help
 
 import cutforce
 from cutforce.cli import COMMANDS, main
@@ -188,7 +188,9 @@ def test_every_listed_command_loads_and_its_help_line_is_the_commands_own():
         module, _, attribute = target.partition(":")
         command = getattr(__import__(module, fromlist=[attribute]), attribute)
         assert command.name == name
-        assert make_default_short_help(first_line, 1000) == command.get_short_help_str(1000)
+        stand_in = click.Command(name, help=first_line)
+        for limit in (45, 1000):
+            assert stand_in.get_short_help_str(limit) == command.get_short_help_str(limit)
     assert sorted(main.list_commands(None)) == sorted(COMMANDS)
 
 

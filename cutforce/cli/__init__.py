@@ -15,7 +15,6 @@ from collections.abc import Mapping
 from typing import Any
 
 import click
-from click.utils import make_default_short_help
 
 from cutforce._version import __version__
 
@@ -78,11 +77,10 @@ class LazyGroup(click.Group):
         limit = formatter.width - 6 - max(len(name) for name in names)
         rows = []
         for name in names:
-            if name in self.commands:
-                text = self.commands[name].get_short_help_str(limit)
-            else:
-                text = make_default_short_help(self.lazy_commands[name][1], limit)
-            rows.append((name, text))
+            # a stand-in with the command's first help line shortens it as click does
+            command = self.commands.get(name) or click.Command(
+                name, help=self.lazy_commands[name][1])
+            rows.append((name, command.get_short_help_str(limit)))
         with formatter.section("Commands"):
             formatter.write_dl(rows)
 
