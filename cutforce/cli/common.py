@@ -22,10 +22,13 @@ import click
 from rich.console import Console
 from rich.text import Text
 
+from cutforce.methods import METHODS  # light: the registry loads no observer
+
 if TYPE_CHECKING:
     from rich.progress import Progress, TaskID
 
 __all__ = [
+    "MACHINE_HELP",
     "TRACE_SUFFIXES",
     "TraceProgress",
     "check_trace_suffix",
@@ -34,14 +37,37 @@ __all__ = [
     "error_line",
     "fail_on_error",
     "fmt",
+    "machine_option",
+    "method_option",
     "numbers_option",
     "parse_numbers",
+    "stage_option",
     "stderr",
     "warn",
 ]
 
 TRACE_SUFFIXES: tuple[str, ...] = (".parquet", ".csv")
 """Suffixes of the trace files cutforce writes."""
+MACHINE_HELP = "Machine file (TOML): catalog values and the [signals] column mapping."
+"""Help of ``--machine`` on the commands that read traces with it."""
+
+
+def machine_option(help: str = MACHINE_HELP) -> Any:
+    """Return the ``--machine FILE`` option (required), passed as ``machine_path``."""
+    return click.option("--machine", "machine_path", required=True,
+                        type=click.Path(dir_okay=False, path_type=Path), help=help)
+
+
+def stage_option(help: str = "Stage file written by cutforce identify.") -> Any:
+    """Return the ``--stage FILE`` option (required), passed as ``stage_path``."""
+    return click.option("--stage", "stage_path", required=True,
+                        type=click.Path(dir_okay=False, path_type=Path), help=help)
+
+
+def method_option(help: str) -> Any:
+    """Return the ``--method NAME`` option: a registered method, default ``medob``."""
+    return click.option("--method", type=click.Choice(tuple(METHODS)), default="medob",
+                        show_default=True, help=help)
 
 
 def stderr() -> Console:

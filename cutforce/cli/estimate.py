@@ -31,8 +31,17 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from cutforce.cli.common import TraceProgress, error_line, fail_on_error, fmt, stderr, warn
-from cutforce.methods import METHODS
+from cutforce.cli.common import (
+    TraceProgress,
+    error_line,
+    fail_on_error,
+    fmt,
+    machine_option,
+    method_option,
+    stage_option,
+    stderr,
+    warn,
+)
 
 if TYPE_CHECKING:
     from cutforce.estimation import EstimateSummary
@@ -74,16 +83,11 @@ def estimate_table(summaries: Sequence[EstimateSummary], caption: str = "") -> T
 
 @click.command("estimate")
 @click.argument("traces", nargs=-1, required=True, type=click.Path(path_type=Path))
-@click.option("--machine", "machine_path", required=True,
-              type=click.Path(dir_okay=False, path_type=Path),
-              help="Machine file (TOML): catalog values and the [signals] column mapping.")
-@click.option("--stage", "stage_path", required=True,
-              type=click.Path(dir_okay=False, path_type=Path),
-              help="Stage file written by cutforce identify.")
+@machine_option()
+@stage_option()
 @click.option("--friction", "friction_path", type=click.Path(dir_okay=False, path_type=Path),
               help="Friction map written by cutforce friction (same --method and lag setting).")
-@click.option("--method", type=click.Choice(tuple(METHODS)), default="medob", show_default=True,
-              help="Observer.")
+@method_option("Observer.")
 @click.option("--no-lag-compensation", "no_lag", is_flag=True,
               help="Use the signals as logged (no current-response filter, no dead-time"
               " alignment).")

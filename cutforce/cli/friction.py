@@ -21,9 +21,16 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from cutforce.cli.common import TraceProgress, fail_on_error, fmt, stderr
+from cutforce.cli.common import (
+    TraceProgress,
+    fail_on_error,
+    fmt,
+    machine_option,
+    method_option,
+    stage_option,
+    stderr,
+)
 from cutforce.estimation.design import DISCARD_RUNS
-from cutforce.methods import METHODS
 
 if TYPE_CHECKING:
     from cutforce.friction import FrictionMap
@@ -94,16 +101,11 @@ def repeatability_table(fmap: FrictionMap, title: str = "") -> Table:
 
 @click.command("friction")
 @click.argument("idle", nargs=-1, required=True, type=click.Path(path_type=Path))
-@click.option("--machine", "machine_path", required=True,
-              type=click.Path(dir_okay=False, path_type=Path),
-              help="Machine file (TOML): catalog values and the [signals] column mapping.")
-@click.option("--stage", "stage_path", required=True,
-              type=click.Path(dir_okay=False, path_type=Path),
-              help="Stage file written by cutforce identify.")
+@machine_option()
+@stage_option()
 @click.option("--discard", type=click.IntRange(min=0), default=DISCARD_RUNS, show_default=True,
               help="Leading (warm-up) runs left out of the mean.")
-@click.option("--method", type=click.Choice(tuple(METHODS)), default="medob", show_default=True,
-              help="Observer the map is made for; estimate with the same.")
+@method_option("Observer the map is made for; estimate with the same.")
 @click.option("--no-lag-compensation", "no_lag", is_flag=True,
               help="Make the map for estimates without phase-lag compensation.")
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path),

@@ -25,7 +25,14 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from cutforce.cli.common import TraceProgress, command_line, fail_on_error, stderr
+from cutforce.cli.common import (
+    TraceProgress,
+    command_line,
+    fail_on_error,
+    machine_option,
+    stage_option,
+    stderr,
+)
 from cutforce.estimation import (
     DEFAULT_DESIGN,
     CutComparison,
@@ -193,12 +200,8 @@ def _differs(a: StageParameters, b: StageParameters) -> list[str]:
 @click.command("report")
 @click.argument("cuts", nargs=-1, metavar="[CUT]...",
                 type=click.Path(dir_okay=False, path_type=Path))
-@click.option("--machine", "machine_path", required=True,
-              type=click.Path(dir_okay=False, path_type=Path),
-              help="Machine file (TOML): catalog values and the [signals] column mapping.")
-@click.option("--stage", "stage_path", required=True,
-              type=click.Path(dir_okay=False, path_type=Path),
-              help="Stage file written by cutforce identify (what the estimators use).")
+@machine_option()
+@stage_option("Stage file written by cutforce identify (what the estimators use).")
 @click.option("--sweep", "sweep_path", type=click.Path(dir_okay=False, path_type=Path),
               help="The sweep trace: identified again for the FRF fit figure.")
 @click.option("--friction", "friction_paths", multiple=True,
