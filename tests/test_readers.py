@@ -329,8 +329,9 @@ def test_twincat_scope_channels_on_different_clocks(tmp_path: Path, raw: dict[st
     path = write_scope_csv(tmp_path / "slow.csv", small, slow_last=True)
     with pytest.raises(
         TimeBaseError,
-        match=r"slow\.csv: channels 'iq_cmd' and 'fx_dyn' are on "
-        r"different clocks \(time differs at row 23\)",
+        match=r"slow\.csv: the mapped channels are sampled at different rates \(current "
+        r"'iq_cmd' every 50 µs, .*force_measured 'fx_dyn' every 100 µs\): read them with "
+        r"resample='hold' or 'linear' \(onto 50 µs\)$",
     ):
         read_any(path, SCOPE_MAPPING)
     no_force = SCOPE_MAPPING.model_copy(update={"force": None})
@@ -613,7 +614,7 @@ def test_gap_is_located_and_sized(tmp_path: Path, small_rows: list[list[str]]) -
     with pytest.raises(
         TimeBaseError,
         match=r"gap\.csv: gap in time \(column 't_us'\) before row "
-        r"204: 3 sample\(s\) missing \(150 µs\); 2 gaps in all",
+        r"204: 3 sample\(s\) missing \(150 µs\)$",
     ):
         read_any(path, MAPPING)
     result = read_file(path, MAPPING, allow_gaps=True)
