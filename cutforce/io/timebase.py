@@ -121,8 +121,12 @@ class TimeChecker:
 
     @property
     def needs(self) -> int:
-        """Samples :meth:`estimate` wants before the period is fixed."""
-        return PERIOD_WINDOW + 1
+        """Samples :meth:`estimate` wants before the period is fixed.
+
+        A period the file states is checked against the first step (a wrong one shows there);
+        otherwise the first :data:`PERIOD_WINDOW` steps measure it.
+        """
+        return 2 if self.stated_period is not None else PERIOD_WINDOW + 1
 
     def estimate(self, prefix: np.ndarray) -> float:
         """Fix the sample period from the channel's first samples (see the class docstring).
