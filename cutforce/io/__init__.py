@@ -1,7 +1,14 @@
-"""Trace files: Parquet and CSV readers and writers (atomic writes); CNC export readers."""
+"""Trace files: Parquet and CSV readers and writers (atomic writes); CNC export readers.
 
-from cutforce.io.mapping import SignalMapping, load_signal_mapping
-from cutforce.io.readers import detect_format, read_any, read_file
+Batch reads (:func:`read_any`, :func:`read_file`), streamed reads in constant memory
+(:func:`open_trace`), and a description of any file without a machine file
+(:func:`describe_file`).
+"""
+
+from cutforce.io.assemble import RESAMPLE_METHODS, TraceStream
+from cutforce.io.formats import ChannelInfo, detect_format
+from cutforce.io.mapping import ReadResult, SignalMapping, load_signal_mapping
+from cutforce.io.readers import open_trace, read_any, read_file
 from cutforce.io.traces import (
     METADATA_KEY,
     load_trace,
@@ -15,11 +22,16 @@ from cutforce.io.validate import TraceFormatError
 
 __all__ = [
     "METADATA_KEY",
+    "RESAMPLE_METHODS",
+    "ChannelInfo",
+    "ReadResult",
     "SignalMapping",
     "TraceFormatError",
+    "TraceStream",
     "detect_format",
     "load_signal_mapping",
     "load_trace",
+    "open_trace",
     "read_any",
     "read_file",
     "read_trace",

@@ -390,27 +390,32 @@ class TraceStream:
 
 
 def concatenate(chunks: list[Trace], meta: TraceMeta) -> Trace:
-    """Join trace chunks into one trace (an empty trace if there are none).
+    """Join trace chunks into one trace (an empty trace if there are none); empties the list.
 
     Parameters
     ----------
     chunks : list of Trace
-        Consecutive chunks of one trace.
+        Consecutive chunks of one trace; the list is emptied channel by channel as they are
+        joined, so that memory holds the whole trace little more than once.
     meta : TraceMeta
-        Metadata of the result.
+        Metadata of the result when there are no chunks (else the chunks').
 
     Returns
     -------
     Trace
     """
     if len(chunks) == 1:
-        return chunks[0]
+        return chunks.pop()
     if not chunks:
         return Trace(time=np.empty(0), current=np.empty(0), motor_angle=np.empty(0),
                      table_position=np.empty(0), meta=_finite_period(meta))  # fmt: skip
-    names = chunks[0].channels()
-    joined = {name: np.concatenate([getattr(c, name) for c in chunks]) for name in names}
-    return Trace(meta=chunks[0].meta, **joined)
+    meta = chunks[0].meta
+    parts = {name: [getattr(c, name) for c in chunks] for name in chunks[0].channels()}
+    chunks.clear()
+    joined = {}
+    for name in list(parts):
+        joined[name] = np.concatenate(parts.pop(name))
+    return Trace(meta=meta, **joined)
 
 
 def _finite_period(meta: TraceMeta) -> TraceMeta:

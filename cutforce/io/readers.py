@@ -41,7 +41,11 @@ from cutforce.io.formats import FORMATS, detect_format, open_source
 from cutforce.io.mapping import ReadResult, SignalMapping
 from cutforce.trace import Trace
 
+BATCH_CHUNK_SIZE = 1 << 20
+"""Samples per chunk of a batch read (:func:`read_file`)."""
+
 __all__ = [
+    "BATCH_CHUNK_SIZE",
     "DEFAULT_CHUNK_SIZE",
     "FORMATS",
     "RESAMPLE_METHODS",
@@ -103,8 +107,9 @@ def read_file(
         Trace, detected format, sample period and gaps, channel -> column, units in the
         file, the columns' metadata and how the trace was made (resampling).
     """
+    # Read in large chunks and joined: the checks' temporaries stay one chunk big.
     return open_trace(
-        path, mapping, allow_gaps=allow_gaps, resample=resample, chunk_size=None
+        path, mapping, allow_gaps=allow_gaps, resample=resample, chunk_size=BATCH_CHUNK_SIZE
     ).read()
 
 
