@@ -65,6 +65,8 @@ class ChannelInfo:
         stamps. None: the file-wide time (a time column or ``signals.sample_period``).
     time_resolution : float
         Quantization of the channel's own time stamps [s] (0 if exact).
+    numeric : bool
+        False for a column of text (a status word, a date): it cannot be mapped.
     vendor : dict
         Every metadata item of the channel as the file writes it (text).
     """
@@ -77,6 +79,7 @@ class ChannelInfo:
     stated_samples: int | None = None
     clock: str | None = None
     time_resolution: float = 0.0
+    numeric: bool = True
     vendor: Mapping[str, str] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:

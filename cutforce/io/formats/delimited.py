@@ -113,7 +113,11 @@ class DelimitedSource(Source):
         prefix = "\n".join(lines[:first_body]) + ("\n" if first_body else "")
         self._data_offset = len(bom) + len(prefix.encode(base, errors="replace"))
         self._row_bytes = max(1.0, (len(head) - self._data_offset) / max(1, len(body)))
-        self.channels = {name: ChannelInfo(name) for name in names}
+        numeric = [
+            all(not c.strip() or is_number(c, self.decimal_comma) for c in column)
+            for column in zip(*(r for r in body if len(r) == len(names)), strict=True)
+        ] or [True] * len(names)
+        self.channels = {n: ChannelInfo(n, numeric=k) for n, k in zip(names, numeric, strict=True)}
         self.meta = {"delimiter": self.delimiter or "whitespace"}
         if self.decimal_comma:
             self.meta["decimal"] = ","

@@ -67,7 +67,10 @@ class ParquetSource(Source):
                 ) from None
             self.trace_meta = meta if isinstance(meta, dict) else None
         for field in schema:
-            self.channels[field.name] = ChannelInfo(name=field.name, data_type=str(field.type))
+            numeric = pa.types.is_integer(field.type) or pa.types.is_floating(field.type)
+            self.channels[field.name] = ChannelInfo(
+                name=field.name, data_type=str(field.type), numeric=numeric
+            )
 
     def pieces(
         self, names: Sequence[str], chunk_size: int | None = None

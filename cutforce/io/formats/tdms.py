@@ -30,6 +30,11 @@ def _nptdms() -> Any:
     return nptdms
 
 
+def _numeric(channel: Any) -> bool:
+    kind = getattr(channel, "dtype", None)
+    return kind is None or np.dtype(kind).kind in "iuf"
+
+
 class TdmsSource(Source):
     """A TDMS file (see the module docstring).
 
@@ -75,6 +80,7 @@ class TdmsSource(Source):
                 stated_period=period if period and period > 0 else None,
                 stated_samples=lengths[full],
                 clock=f"channel {full}" if period else None,
+                numeric=_numeric(channel),
                 vendor=props,
             )
             self._objects[name] = (group, channel.name)
