@@ -6,6 +6,13 @@ Batch reads (:func:`read_any`, :func:`read_file`), streamed reads in constant me
 """
 
 from cutforce.io.assemble import RESAMPLE_METHODS, TraceStream
+from cutforce.io.describe import (
+    Bandwidth,
+    ChannelDescription,
+    FileDescription,
+    describe_file,
+    force_bandwidth,
+)
 from cutforce.io.formats import ChannelInfo, detect_format
 from cutforce.io.mapping import ReadResult, SignalMapping, load_signal_mapping
 from cutforce.io.readers import open_trace, read_any, read_file
@@ -23,12 +30,17 @@ from cutforce.io.validate import TraceFormatError
 __all__ = [
     "METADATA_KEY",
     "RESAMPLE_METHODS",
+    "Bandwidth",
+    "ChannelDescription",
     "ChannelInfo",
+    "FileDescription",
     "ReadResult",
     "SignalMapping",
     "TraceFormatError",
     "TraceStream",
+    "describe_file",
     "detect_format",
+    "force_bandwidth",
     "load_signal_mapping",
     "load_trace",
     "open_trace",

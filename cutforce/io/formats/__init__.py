@@ -71,7 +71,8 @@ def detect_format(path: str | os.PathLike[str]) -> str:
             raise TraceFormatError(f"{path}: this is {what}, not a trace file")
     encoding = detect_encoding(head)
     if expected in ("Parquet", "TDMS") or (b"\x00" in head and not encoding.startswith("utf-16")):
-        kind = f"not a {expected} file" if expected else "binary file of unknown type"
+        article = "an" if expected == "XML" else "a"
+        kind = f"not {article} {expected} file" if expected else "binary file of unknown type"
         raise TraceFormatError(f"{path}: {kind} (not a trace export)")
     text = decode_head(head, encoding).lstrip("\ufeff \t\r\n")
     if text.startswith("<"):

@@ -245,13 +245,9 @@ def open_text(path: str | os.PathLike[str], encoding: str) -> Iterator[IO[str]]:
         raw = open(path, "rb")  # noqa: SIM115 (closed below)
     except OSError as exc:
         raise TraceFormatError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    text = io.TextIOWrapper(raw, encoding=encoding, errors="strict", newline="")
+    text = io.TextIOWrapper(raw, encoding=encoding, errors="replace", newline="")
     try:
         yield text
-    except UnicodeDecodeError as exc:
-        raise TraceFormatError(
-            f"{path}: not {encoding} text ({exc.reason} at byte {exc.start} of a read block)"
-        ) from None
     finally:
         text.close()
 
