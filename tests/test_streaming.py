@@ -4,30 +4,19 @@ same located errors either way."""
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
+from test_readers import HEADER, MAPPING, RAD_PER_COUNT
 
 from cutforce.io import SignalMapping, open_trace, read_file, save_trace
 from cutforce.io.errors import BadValueError, TraceFormatError
-from cutforce.io.mapping import ColumnMap
 from cutforce.trace import Trace, TraceMeta
 
 N = 12_000
-RAD_PER_COUNT = 2 * math.pi / 2**17
-MAPPING = SignalMapping(
-    sample_period=50e-6,
-    time=ColumnMap(column="t_us", scale=1e-6),
-    current=ColumnMap(column="iq_cmd_mA", scale=1e-3),
-    motor_angle=ColumnMap(column="motor_enc_cnt", scale=RAD_PER_COUNT),
-    table_position=ColumnMap(column="scale_pos_nm", scale=1e-9),
-    force=ColumnMap(column="fx_dyn_N"),
-)
-HEADER = ["t_us", "iq_cmd_mA", "motor_enc_cnt", "scale_pos_nm", "fx_dyn_N"]
 
 
 def columns(n: int = N) -> dict[str, np.ndarray]:

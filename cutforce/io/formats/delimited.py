@@ -47,6 +47,7 @@ from cutforce.io.formats.base import (
 
 __all__ = ["DelimitedSource"]
 
+_NEWLINE = re.compile(r"(\r\n|\r|\n)")
 _DECIMAL_COMMA = re.compile(r"^\s*[+-]?\d*,\d+(?:[eE][+-]?\d+)?\s*$")
 _DELIMITER_NAMES = {None: "whitespace", "\t": "tab"}
 _COMMENTS = ("#", "//")
@@ -69,7 +70,8 @@ class DelimitedSource(Source):
         head = read_head(path)
         self.encoding = detect_encoding(head)
         text = decode_head(head, self.encoding)
-        lines = text.split("\n")
+        parts = _NEWLINE.split(text)  # as the line reader splits: CR LF, CR or LF
+        lines, ends = parts[0::2], parts[1::2]
         if len(head) >= HEAD_BYTES and len(lines) > 1:
             lines.pop()  # cut mid-line
         if lines:
@@ -105,12 +107,12 @@ class DelimitedSource(Source):
         self._arrow = (
             self.delimiter is not None
             and not any(line.lstrip().startswith(_COMMENTS) for line in after_header)
-            and not any(line.strip() == "" and line != "" and line != "\r" for line in after_header)
+            and not any(line.strip() == "" and line != "" for line in after_header)
             and all(len(record) == len(names) for record in body)
         )
         base, bom = _base_encoding(self.encoding, head)
         self._arrow_encoding = base
-        prefix = "\n".join(lines[:first_body]) + ("\n" if first_body else "")
+        prefix = "".join(line + end for line, end in zip(lines[:first_body], ends, strict=False))
         self._data_offset = len(bom) + len(prefix.encode(base, errors="replace"))
         self._row_bytes = max(1.0, (len(head) - self._data_offset) / max(1, len(body)))
         numeric = [
@@ -272,7 +274,10 @@ def _sniff_delimiter(path: str, sample: list[str]) -> str | None:
 
 def _fits(sample: list[str], delimiter: str | None) -> bool:
     """Tell whether most lines split into the same number (>= 2) of fields."""
-    counts = [len(record) for record in _split(sample, delimiter)]
+    try:
+        counts = [len(record) for record in _split(sample, delimiter)]
+    except TraceFormatError:
+        return False
     modal = max(set(counts), key=counts.count)
     return modal >= 2 and counts.count(modal) >= 0.8 * len(counts)
 

@@ -96,7 +96,8 @@ class SinumerikSource(Source):
             elif name == "dataFrame" and state["frame"]:
                 raise _Stop
 
-        self._parse(start, end)
+        for _ in self._parse(start, end):
+            pass
         if not state["frame"]:
             raise TraceFormatError(
                 f"{path}: XML without traceData/dataFrame: not a SINUMERIK trace"
@@ -116,10 +117,13 @@ class SinumerikSource(Source):
                 self.add_alias(alias, name)
         self.meta = {f"frame_{k}": v for k, v in frame.items() if k in ("name", "startTime")}
 
-    def _parse(self, start: Any, end: Any) -> None:
-        """Run expat over the file with these handlers until they stop it."""
+    def _parse(self, start: Any, end: Any) -> Iterator[None]:
+        """Run expat over the file with these handlers; yield after each block read.
+
+        Ends when the handlers raise :class:`_Stop` or the file ends; an XML error becomes a
+        :class:`TraceFormatError` naming its line and column.
+        """
         parser = expat.ParserCreate(namespace_separator=" ")
-        parser.buffer_text = True
         parser.StartElementHandler = start
         parser.EndElementHandler = end
         self._parser = parser
@@ -127,6 +131,7 @@ class SinumerikSource(Source):
             with open(self.path, "rb") as fh:
                 while block := fh.read(_READ_BYTES):
                     parser.Parse(block, False)
+                    yield
                 parser.Parse(b"", True)
         except _Stop:
             return
@@ -178,24 +183,9 @@ class SinumerikSource(Source):
                 depth["frame"], depth["done"] = 0, 1
                 raise _Stop
 
-        parser = expat.ParserCreate(namespace_separator=" ")
-        parser.StartElementHandler = start
-        parser.EndElementHandler = end
-        self._parser = parser
-        try:
-            with open(self.path, "rb") as fh:
-                while block := fh.read(_READ_BYTES):
-                    parser.Parse(block, False)
-                    yield from pending
-                    pending.clear()
-                parser.Parse(b"", True)
-        except _Stop:
-            pass
-        except expat.ExpatError as exc:
-            raise TraceFormatError(
-                f"{self.path}: invalid XML at line {exc.lineno}, column {exc.offset + 1} "
-                f"({expat.ErrorString(exc.code)})"
-            ) from None
+        for _ in self._parse(start, end):
+            yield from pending
+            pending.clear()
         yield from pending
         yield self._batch(holds, times, attrs, lines, final=True)
 
