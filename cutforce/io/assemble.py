@@ -46,7 +46,6 @@ RESAMPLE_METHODS: tuple[str, ...] = ("hold", "linear")
 """What ``resample`` may ask for."""
 DEFAULT_CHUNK_SIZE = 1 << 16
 """Samples (rows, records) per piece of a streamed read."""
-_OWN_TIME = "__own_time__"
 
 
 @dataclass
