@@ -43,7 +43,7 @@ def _csv(delimiter: str, decimal: str) -> bytes:
     return ("\n".join(lines) + "\n").encode("utf-8")
 
 
-def _scope(tmp: Path, delimiter: str, layout: str) -> bytes:
+def _scope(tmp: Path, delimiter: str, layout: str, full_timestamp: bool = False) -> bytes:
     channels = [
         ScopeChannel("iq_cmd", 0.05, [f"{1.5 * math.sin(k):.4f}" for k in range(N)],
                      comment="Strom-Sollwert äöü"),
@@ -52,7 +52,7 @@ def _scope(tmp: Path, delimiter: str, layout: str) -> bytes:
         ScopeChannel("slow", 1.0, [str(k) for k in range(4)]),
     ]  # fmt: skip
     path = write_scope_export(tmp / "s.csv", channels, delimiter=delimiter, decimal=",",
-                              layout=layout, eof=True)  # fmt: skip
+                              layout=layout, eof=True, full_timestamp=full_timestamp)  # fmt: skip
     return path.read_bytes()
 
 
@@ -109,6 +109,7 @@ def bases(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple]:
         "scope-sorted-tab": (_scope(tmp, "\t", "sorted"), ".csv", CHANNEL_MAPPING),
         "scope-default-semicolon": (_scope(tmp, ";", "default"), ".csv", CHANNEL_MAPPING),
         "scope-space": (_scope(tmp, " ", "sorted"), ".csv", CHANNEL_MAPPING),
+        "scope-filetime": (_scope(tmp, ";", "sorted", True), ".csv", CHANNEL_MAPPING),
         "sinumerik": (_sinumerik(tmp), ".xml", CHANNEL_MAPPING),
         "cutforce-csv": (own_csv.read_bytes(), ".csv", None),
         "cutforce-parquet": (_parquet(tmp, True), ".parquet", None),
@@ -166,8 +167,8 @@ def _mutate(data: bytes, change: tuple) -> bytes:
 
 @pytest.mark.parametrize("base", [
     "csv-comma", "csv-semicolon-decimal-comma", "csv-whitespace", "scope-sorted-tab",
-    "scope-default-semicolon", "scope-space", "sinumerik", "cutforce-csv", "cutforce-parquet",
-    "parquet", "tdms",
+    "scope-default-semicolon", "scope-space", "scope-filetime", "sinumerik", "cutforce-csv",
+    "cutforce-parquet", "parquet", "tdms",
 ])  # fmt: skip
 @settings(derandomize=True, max_examples=40, deadline=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture])  # fmt: skip

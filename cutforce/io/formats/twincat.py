@@ -185,6 +185,7 @@ class ScopeSource(Source):
         self._groups: list[tuple[int, list[int]]] = []  # (time column, channel columns)
         self._channel_column: dict[str, int] = {}
         self._channel_group: dict[str, int] = {}
+        self._group_names: list[str] = []
         column = 0
         for g, count in enumerate(counts):
             values = {key: _fit(seg[g] if g < len(seg) else [], count, key, self.delimiter)
@@ -208,7 +209,11 @@ class ScopeSource(Source):
                 for alias in (meta.get("SymbolName", ""), meta.get("SymbolComment", "")):
                     self.add_alias(alias, name)
             self._groups.append((column, members))
+            self._group_names.append(next(iter(self._channel_group_names(g)), f"group {g + 1}"))
             column += count + 1
+
+    def _channel_group_names(self, group: int) -> list[str]:
+        return [name for name, g in self._channel_group.items() if g == group]
 
     def _info(self, name: str, meta: dict[str, str], group: int) -> ChannelInfo:
         period = None
@@ -264,7 +269,7 @@ class _GroupState:
         self.groups = groups
         self.ended = dict.fromkeys(groups, 0)  # row where the group ended (0: not yet)
         self.count = dict.fromkeys(groups, 0)
-        self.origin: int | None = None
+        self.origin: int | None = None  # FILETIME of t = 0
         self.filetime = source.filetime
         self.empty = True
 
@@ -298,7 +303,8 @@ class _GroupState:
                         f"after the end of its group at row {self.ended[g]}: a damaged export?"
                     )
             where = Where(src.path, rows[:stop], offset=self.count[g])
-            times[g] = (self._time(cells[:stop], where, f"time of group {g + 1}"), where)
+            label = f"time of {src._group_names[g]}"
+            times[g] = (self._time(cells[:stop], where, label), where)
             self.count[g] += stop
         piece = {}
         for name in names:
@@ -313,15 +319,18 @@ class _GroupState:
 
     def _time(self, cells: list[str], where: Where, label: str) -> np.ndarray:
         src = self.source
-        if self.origin is None and cells:
-            self.origin = int(src.meta.get("start_filetime", cells[0])) if self.filetime else 0
         if self.filetime:
             try:
                 ticks = np.array(cells, dtype=np.int64)
-            except ValueError:
-                parse_float(where, label, cells)  # names the bad cell
-                raise
-            return (ticks - self.origin).astype(np.float64) * 1e-7
+            except (ValueError, OverflowError):
+                parse_float(where, label, cells)  # names a cell that is not a number
+                raise BadValueError(
+                    f"{src.path}: FILETIME ticks that are not integers in {label!r}"
+                ) from None
+            if self.origin is None and ticks.size:
+                self.origin = int(src.meta.get("start_filetime", ticks[0]))
+            # int64 ticks differ exactly; only the difference is rounded to float64.
+            return (ticks - (self.origin or 0)).astype(np.float64) * 1e-7
         if src.delimiter != ",":
             cells = [c.replace(",", ".") for c in cells]
         return parse_float(where, label, cells) * 1e-3
@@ -375,8 +384,8 @@ def _segments(cells: list[str], key: str) -> list[list[str]]:
 
 def _fit(segment: list[str], count: int, key: str, delimiter: str) -> list[str] | None:
     """Make a group's cells of one header row ``count`` long (None: cannot be told)."""
-    if len(segment) <= count:
-        return segment + [""] * (count - len(segment))
+    if len(segment) <= count or count == 0:
+        return (segment + [""] * count)[:count]
     if key not in _TEXT_KEYS:
         if len(segment) % count == 0:  # "0,2" split by a comma delimiter
             n = len(segment) // count
