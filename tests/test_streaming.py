@@ -158,3 +158,18 @@ def test_own_trace_files_chunks_equal_batch(tmp_path: Path, suffix: str) -> None
     assert read.force_true.tobytes() == trace.force_true.tobytes()
     assert read.meta.scenario == "cut"
     assert read.meta.sample_period == 1 / 20000.0
+
+
+def test_empty_and_single_sample_files(tmp_path: Path) -> None:
+    empty = tmp_path / "empty.parquet"
+    names = ["time", "current", "motor_angle", "table_position"]
+    pq.write_table(pa.table({n: pa.array([], pa.float64()) for n in names}), empty)
+    with pytest.raises(TraceFormatError, match=r"empty\.parquet: 0 sample\(s\): cannot tell"):
+        read_file(empty)
+    assert len(read_file(empty, SignalMapping(sample_period=1e-3)).trace) == 0
+    assert list(open_trace(empty, SignalMapping(sample_period=1e-3))) == []
+    one = tmp_path / "one.parquet"
+    pq.write_table(pa.table({n: [0.0] for n in names}), one)
+    with pytest.raises(TraceFormatError, match=r"one\.parquet: 1 sample\(s\)"):
+        read_file(one)
+    assert read_file(one, SignalMapping(sample_period=1e-3)).time_base.sample_period == 1e-3

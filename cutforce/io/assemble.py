@@ -72,7 +72,7 @@ class _Group:
     )
     held: int = 0
     count: int = 0
-    resolution_known: bool = False
+    raw_prefix: list[np.ndarray] | None = None  # first raw time stamps (file time column)
     done: bool = False
 
     @property
@@ -248,7 +248,7 @@ class TraceStream:
                 group.time_column = time_column
                 group.time_map = time_entry
                 group.period = mapping.sample_period if time_column is None else None
-                group.resolution_known = time_column is None
+                group.raw_prefix = [] if time_column is not None else None
             groups.append(group)
         return groups
 
@@ -290,7 +290,10 @@ class TraceStream:
         """
         chunks = list(self)
         assert self.time_base is not None
-        trace = concatenate(chunks, self._chunk_meta or self._meta(self.time_base.sample_period))
+        period = self.time_base.sample_period
+        if not (math.isfinite(period) and period > 0):
+            raise TraceFormatError(f"{self.path}: no samples and no sample period")
+        trace = concatenate(chunks, self._chunk_meta or self._meta(period))
         return ReadResult(
             trace, self.format, self.time_base, dict(self.columns), dict(self.units),
             channels=dict(self.channels), provenance=dict(self.provenance),
@@ -341,12 +344,8 @@ class TraceStream:
                     f"{group.count + part.values.shape[0]}"
                 )
             assert group.time_map is not None
-            if not group.resolution_known and part.values.size:
-                # Integer time stamps (µs, ticks) are quantized to one count.
-                raw = part.values
-                if np.all(raw == np.rint(raw)):
-                    group.checker.resolution = abs(group.time_map.scale)
-                group.resolution_known = True
+            if group.raw_prefix is not None and not group.ready:
+                group.raw_prefix.append(part.values[: group.checker.needs])
             return group.time_map.to_si(part.values), part.where
         if group.period is not None:
             steps = np.arange(group.count, group.count + n, dtype=np.int64)
@@ -355,7 +354,13 @@ class TraceStream:
         return first.time, first.where
 
     def _fix_period(self, group: _Group) -> None:
-        prefix = np.concatenate([t for t, _, _, _ in group.pending])
+        if group.raw_prefix is not None and group.time_map is not None:
+            # Integer time stamps (µs, ticks) are quantized to one count.
+            raw = np.concatenate(group.raw_prefix or [np.empty(0)])[: group.checker.needs]
+            if raw.size and np.all(raw == np.rint(raw)):
+                group.checker.resolution = abs(group.time_map.scale)
+            group.raw_prefix = None
+        prefix = np.concatenate([t for t, _, _, _ in group.pending] or [np.empty(0)])
         for time, _, _, where in group.pending:  # a NaN time is named before it is used
             check_finite(where, group.label, time)
         group.checker.estimate(prefix)
@@ -406,8 +411,9 @@ def concatenate(chunks: list[Trace], meta: TraceMeta) -> Trace:
     if len(chunks) == 1:
         return chunks.pop()
     if not chunks:
-        return Trace(time=np.empty(0), current=np.empty(0), motor_angle=np.empty(0),
-                     table_position=np.empty(0), meta=_finite_period(meta))  # fmt: skip
+        empty = np.empty(0)
+        return Trace(time=empty, current=empty, motor_angle=empty, table_position=empty,
+                     meta=meta)  # fmt: skip
     meta = chunks[0].meta
     parts = {name: [getattr(c, name) for c in chunks] for name in chunks[0].channels()}
     chunks.clear()
@@ -415,12 +421,6 @@ def concatenate(chunks: list[Trace], meta: TraceMeta) -> Trace:
     for name in list(parts):
         joined[name] = np.concatenate(parts.pop(name))
     return Trace(meta=meta, **joined)
-
-
-def _finite_period(meta: TraceMeta) -> TraceMeta:
-    if math.isfinite(meta.sample_period) and meta.sample_period > 0:
-        return meta
-    return TraceMeta(**{**meta.to_dict(), "sample_period": 1.0})
 
 
 # ---------------------------------------------------------------------------------------------
