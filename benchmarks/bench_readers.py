@@ -8,7 +8,8 @@ seconds (240 s: 4.8 M rows, about 210 MB), then measures, each in a fresh proces
 peak resident memory), medians of ``--repeats`` runs:
 
 * baseline: ``pyarrow.csv.read_csv`` of the whole file and ``pyarrow.parquet.write_table`` of
-  two of its columns (the target of issue 10 is the estimate within 1.5x this);
+  two of its columns (the target of issue 10 is the estimate within 1.5x this); the modes run
+  round-robin, and each ratio is the median of the rounds' ratios to that round's baseline;
 * stream: :func:`cutforce.io.open_trace` through every chunk (mapped, SI, validated);
 * stream + MEDOB: the same, each chunk through a streaming MEDOB observer (friction and lag
   compensation), as ``cutforce estimate`` will run (without writing its output);
@@ -125,23 +126,26 @@ def worker(mode: str, path: str) -> None:
     print(json.dumps({"seconds": elapsed, "peak_mb": peak, "samples": samples}))
 
 
-def measure(mode: str, path: Path, repeats: int) -> tuple[float, float, int]:
-    runs = []
-    for _ in range(repeats):
-        out = subprocess.run([sys.executable, __file__, "--worker", mode, str(path)],
-                             check=True, capture_output=True, text=True)  # fmt: skip
-        runs.append(json.loads(out.stdout.strip().splitlines()[-1]))
-    return (statistics.median(r["seconds"] for r in runs),
-            max(r["peak_mb"] for r in runs), runs[0]["samples"])  # fmt: skip
+def run(mode: str, path: Path) -> dict:
+    out = subprocess.run([sys.executable, __file__, "--worker", mode, str(path)],
+                         check=True, capture_output=True, text=True)  # fmt: skip
+    return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def report(path: Path, modes: list[str], repeats: int) -> None:
+    """Run the modes round-robin (each round sees the same load) and print medians."""
+    rounds = [{mode: run(mode, path) for mode in modes} for _ in range(repeats)]
     size = path.stat().st_size / 1e6
-    results = {mode: measure(mode, path, repeats) for mode in modes}
-    base = results.get("baseline")
-    print(f"{path.name}: {size:.0f} MB, {results[modes[-1]][2]:,} rows, median of {repeats}")
-    for mode, (seconds, peak, _) in results.items():
-        ratio = f"{seconds / base[0]:5.2f}x baseline" if base else ""
+    rows = rounds[0][modes[-1]]["samples"]
+    print(f"{path.name}: {size:.0f} MB, {rows:,} rows, median of {repeats} rounds")
+    for mode in modes:
+        seconds = statistics.median(r[mode]["seconds"] for r in rounds)
+        peak = max(r[mode]["peak_mb"] for r in rounds)
+        ratio = ""
+        if "baseline" in modes:
+            ratios = [r[mode]["seconds"] / r["baseline"]["seconds"] for r in rounds]
+            ratio = (f"{statistics.median(ratios):5.2f}x baseline "
+                     f"(rounds {min(ratios):.2f}-{max(ratios):.2f})")  # fmt: skip
         print(f"  {mode:14s} {seconds:7.2f} s  peak {peak:7.0f} MB  {ratio}")
 
 
