@@ -14,6 +14,13 @@ two agree bit for bit. Each mapped channel keeps its own clock (its time column 
   (``TraceMeta.extra["resample"]``, :attr:`ReadResult.provenance`).
 
 Every check of :mod:`cutforce.io.validate` runs piece by piece with its state carried over.
+
+Memory holds about a chunk per mapped channel, and the first :data:`PERIOD_WINDOW
+<cutforce.io.timebase.PERIOD_WINDOW>` samples of a channel whose period the file does not
+state; channels whose samples lie far apart in the file wait for each other: in a Scope
+export of several sample times the groups are written side by side from the first row, so
+the samples of a slower group that lie ahead in time are held until the faster one catches
+up (in proportion to the file's length).
 """
 
 from __future__ import annotations

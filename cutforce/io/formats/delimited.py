@@ -9,11 +9,12 @@ Dialect
     not ``,``. Quoted cells follow the CSV rules; a quoted cell may not span lines. Encodings:
     UTF-8 (with or without BOM), UTF-16 (BOM, or told by its zero bytes), else Latin-1.
 Speed
-    A file with a one-character delimiter is read by pyarrow's CSV reader (multithreaded for a
-    whole file, ``pyarrow.csv.open_csv`` block by block when streamed), only the columns asked
-    for, as float64. Anything it refuses (comment lines among the data, a trailing delimiter,
-    a bad cell) is read again, from where it stopped, by the line parser, which also names the
-    row of any error. Whitespace-delimited files always use the line parser.
+    A file with a one-character delimiter is read by pyarrow's CSV reader
+    (``pyarrow.csv.open_csv`` block by block; ``read_csv``, multithreaded, when everything is
+    asked for at once), only the columns asked for, as float64. Anything it refuses (comment
+    lines among the data, a trailing delimiter, a bad cell) is read again, from where it
+    stopped, by the line parser, which also names the row of any error. Whitespace-delimited
+    files always use the line parser.
 """
 
 from __future__ import annotations
