@@ -9,25 +9,51 @@ channel has a sample at or after it.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
-from typing import TYPE_CHECKING
+from collections.abc import Iterator, Sequence
+from typing import Any, Protocol
 
 import numpy as np
 
 from cutforce.io.errors import TimeBaseError, Where, format_duration
-from cutforce.io.timebase import PERIOD_TOLERANCE, STEP_TOLERANCE, TimeBase
+from cutforce.io.mapping import SignalMapping
+from cutforce.io.timebase import PERIOD_TOLERANCE, STEP_TOLERANCE, TimeBase, TimeChecker
 from cutforce.trace import Trace
 
-if TYPE_CHECKING:
-    from cutforce.io.assemble import TraceStream, _Group
-
 __all__ = ["Combiner"]
+
+
+class _Group(Protocol):
+    """What the combiner reads of one clock's group of channels (``assemble._Group``)."""
+
+    label: str
+    specs: Sequence[Any]  # each with .channel and .column
+    checker: TimeChecker
+    done: bool
+
+    @property
+    def ready(self) -> bool: ...
+
+
+class _Stream(Protocol):
+    """What the combiner uses of the stream it serves (``assemble.TraceStream``)."""
+
+    path: Any
+    mapping: SignalMapping
+    resample: str | None
+    provenance: dict[str, Any]
+
+    @property
+    def groups(self) -> Sequence[_Group]: ...
+
+    def _take(self, group: Any) -> Iterator[tuple[np.ndarray, dict, dict]]: ...
+
+    def _emit(self, time: np.ndarray, values: dict, wheres: dict, period: float) -> Trace: ...
 
 
 class Combiner:
     """Align the groups' checked samples: one clock, common span, or resampled."""
 
-    def __init__(self, stream: TraceStream) -> None:
+    def __init__(self, stream: _Stream) -> None:
         """Prepare to align the groups of ``stream``."""
         self.stream = stream
         self.groups = stream.groups
