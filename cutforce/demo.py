@@ -85,9 +85,11 @@ __all__ = [
     "QUICK_SPEEDS",
     "DemoLog",
     "DemoResult",
+    "IdentifiedStage",
     "ProgressFactory",
     "SpeedResult",
     "SpeedTask",
+    "identify_virtual_stage",
     "next_commands",
     "run_demo",
     "run_speed",
@@ -295,7 +297,23 @@ def _progress(factory: ProgressFactory | None, description: str) -> AbstractCont
 
 
 @dataclass(frozen=True)
-class _Identified:
+class IdentifiedStage:
+    """What :func:`identify_virtual_stage` wrote and read back.
+
+    Parameters
+    ----------
+    machine : Machine
+        Read from ``machine.toml``.
+    fit : FitResult
+    stage_file : StageFile
+    stage : StageParameters
+        Read from ``stage.toml``: what the estimators use.
+    sweep_duration : float
+        [s].
+    files : list of Path
+        ``machine.toml``, ``sweep.parquet``, ``stage.toml``.
+    """
+
     machine: Machine
     fit: FitResult
     stage_file: StageFile
@@ -304,10 +322,26 @@ class _Identified:
     files: list[Path]
 
 
-def _identify(
-    cfg: StageConfig, out_dir: Path, seed: int, progress: ProgressFactory | None
-) -> _Identified:
-    """Write the machine file, simulate the sweep, identify, write and read the stage file."""
+def identify_virtual_stage(
+    cfg: StageConfig, out_dir: Path, seed: int, progress: ProgressFactory | None = None
+) -> IdentifiedStage:
+    """Write the machine file, simulate the sweep, identify, write and read the stage file.
+
+    Parameters
+    ----------
+    cfg : StageConfig
+        The virtual machine.
+    out_dir : Path
+        Existing folder for ``machine.toml``, ``sweep.parquet`` and ``stage.toml``.
+    seed : int
+        Seed of the sweep.
+    progress : callable, optional
+        Progress display factory.
+
+    Returns
+    -------
+    IdentifiedStage
+    """
     machine_path = out_dir / "machine.toml"
     atomic_write_text(machine_path, _machine_toml(catalog_machine(cfg), cfg.name))
     machine = load_machine(machine_path)
@@ -319,7 +353,7 @@ def _identify(
     stage_path = save_stage(fit, out_dir / "stage.toml",
                             source="identified from sweep.parquet (auto model)",
                             sweep="sweep.parquet", machine="machine.toml")
-    return _Identified(machine, fit, read_stage_file(stage_path, machine),
+    return IdentifiedStage(machine, fit, read_stage_file(stage_path, machine),
                        load_stage(stage_path, machine), sweep.duration,
                        [machine_path, sweep_path, stage_path])
 
@@ -378,7 +412,7 @@ def run_demo(
         + (" (--quick)" if quick else "")
     )
 
-    ident = _identify(cfg, out_dir, seed, progress)
+    ident = identify_virtual_stage(cfg, out_dir, seed, progress)
     machine, fit, stage, files = ident.machine, ident.fit, ident.stage, ident.files
     t_ident = time.perf_counter()
     res = ", ".join(f"{f:.0f}" for f in fit.resonances)

@@ -31,9 +31,10 @@ LAYERS: tuple[frozenset[str], ...] = tuple(frozenset(layer) for layer in (
     {"observers"},
     {"evaluation"},
     {"estimation"},
+    {"live"},
     {"studies"},
     {"reporting"},
-    {"demo"},
+    {"demo", "live_demo"},
     {"cli"},
     {"__init__", "__main__"},
 ))
@@ -211,7 +212,8 @@ def imported_modules(*args: str, cwd: Path | None = None) -> tuple[set[str], str
 
 
 @pytest.mark.parametrize("args", [("--help",), ("estimate", "--help"), ("friction", "--help"),
-                                  ("inspect", "--help"), ("identify", "--help")])
+                                  ("inspect", "--help"), ("identify", "--help"),
+                                  ("live", "--help")])
 def test_help_of_the_real_machine_commands_loads_no_study_code(args):
     names, out = imported_modules(*args)
     assert "Usage:" in out

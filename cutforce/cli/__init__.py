@@ -31,6 +31,9 @@ COMMANDS: dict[str, tuple[str, str]] = {
                  "Identify the stage from a swept-sine SWEEP trace."),
     "inspect": ("cutforce.cli.inspect:inspect_command",
                 "Show the channels, sample period, duration and gaps of a trace FILE."),
+    "live": ("cutforce.cli.live:live_command",
+             "Show the estimated force, its spectrum and the monitors' alarms on a live web"
+             " page."),
     "report": ("cutforce.cli.report:report_command",
                "Write one self-contained HTML report (figures embedded) from your files."),
     "simulate": ("cutforce.cli.simulate:simulate",

@@ -1,0 +1,150 @@
+"""``cutforce live``: the estimated force, its spectrum and the alarms on a web page, live.
+
+Usage::
+
+    cutforce live --machine M --stage S --friction F [--method medob|kalman]
+        --spindle-speed RPM --flutes Z --source SRC [--host H] [--port P]
+        [--events E.jsonl] [--archive DIR] [--exit-at-end] [--rate R]
+    cutforce live --demo [--port P] [--rate R] [--exit-at-end]
+
+The library behind it is :mod:`cutforce.live` (docs/live.md: sources, the frame layout,
+the page's protocol). Errors before serving (a missing file, a busy port, an unreadable
+replay) are one ``error: ...`` line and exit code 1; Ctrl-C ends the run cleanly (exit 0)
+with the archive closed.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from pathlib import Path
+
+import click
+
+from cutforce.cli.common import (
+    MACHINE_HELP,
+    TraceProgress,
+    fail_on_error,
+    method_option,
+    stderr,
+    warn,
+)
+
+__all__ = ["live_command"]
+
+_SOURCE_HELP = ("replay:FILE (any file the readers take, paced in real time), udp://HOST:PORT"
+                " (frames as UDP datagrams) or mqtt://HOST:PORT/TOPIC (frames as MQTT"
+                " messages; events published to TOPIC/events). The frame: docs/live.md.")
+
+
+@click.command("live")
+@click.option("--machine", "machine_path", type=click.Path(dir_okay=False, path_type=Path),
+              help=MACHINE_HELP + " Its scales convert the frames' channels to SI.")
+@click.option("--stage", "stage_path", type=click.Path(dir_okay=False, path_type=Path),
+              help="Stage file written by cutforce identify.")
+@click.option("--friction", "friction_path", type=click.Path(dir_okay=False, path_type=Path),
+              help="Friction map written by cutforce friction (same --method).")
+@method_option("Observer.")
+@click.option("--spindle-speed", type=click.FloatRange(min=0, min_open=True), metavar="RPM",
+              help="Spindle speed [min^-1] (tooth-pass harmonics, per-tooth peaks, monitors).")
+@click.option("--flutes", type=click.IntRange(min=1), metavar="Z", help="Flutes of the tool.")
+@click.option("--source", "source_text", metavar="SRC", help=_SOURCE_HELP)
+@click.option("--host", default="127.0.0.1", show_default=True,
+              help="Address the page is served on; 0.0.0.0 serves every network interface.")
+@click.option("--port", type=click.IntRange(0, 65535), default=8050, show_default=True,
+              help="Port of the page (0: a free one).")
+@click.option("--events", "events_path", type=click.Path(dir_okay=False, path_type=Path),
+              help="Append every event to this JSON-lines file as it happens.")
+@click.option("--archive", "archive_dir", type=click.Path(file_okay=False, path_type=Path),
+              help="Write the estimate and the events into a run folder in DIR (Parquet"
+              " segments: a crash loses at most the last second).")
+@click.option("--exit-at-end", is_flag=True, help="End when a replay ends (else serve on).")
+@click.option("--rate", type=click.FloatRange(min=0, min_open=True), default=1.0,
+              show_default=True, help="Replay R times faster (R < 1: slower).")
+@click.option("--demo", is_flag=True,
+              help="Replay a simulated 60 s cut (files made in --demo-dir on first use).")
+@click.option("--demo-dir", type=click.Path(file_okay=False, path_type=Path),
+              default=Path("cutforce-live-demo"), show_default=True,
+              help="Folder of the demo's files.")
+def live_command(
+    machine_path: Path | None,
+    stage_path: Path | None,
+    friction_path: Path | None,
+    method: str,
+    spindle_speed: float | None,
+    flutes: int | None,
+    source_text: str | None,
+    host: str,
+    port: int,
+    events_path: Path | None,
+    archive_dir: Path | None,
+    exit_at_end: bool,
+    rate: float,
+    demo: bool,
+    demo_dir: Path,
+) -> None:
+    """Show the estimated force, its spectrum and the monitors' alarms on a live web page.
+
+    One process: source, streaming estimator, monitors, the page (open the address it
+    prints), the --events file, the --archive and, for an mqtt:// source, the events on
+    TOPIC/events. Stream breaks (lost or late frames, a restarted sender) are counted,
+    shown and restart the estimate; a browser or a sender may go and come back. Ctrl-C
+    ends it.
+    """
+    from cutforce.estimation import EstimatorSettings, check_friction
+    from cutforce.friction import load_friction
+    from cutforce.identification.stage_file import load_stage
+    from cutforce.live import LiveRun, LiveSettings, parse_source
+    from cutforce.machine import load_machine
+
+    err = stderr()
+    if demo:
+        from cutforce.live_demo import prepare_live_demo
+
+        given = [name for name, v in (("--machine", machine_path), ("--stage", stage_path),
+                                      ("--friction", friction_path), ("--source", source_text))
+                 if v is not None]  # fmt: skip
+        if given:
+            raise click.UsageError(f"--demo makes its own files; drop {', '.join(given)}")
+        with fail_on_error(), TraceProgress(err, "live demo: making the files") as progress:
+            files, made = prepare_live_demo(demo_dir, progress=lambda what: TraceProgress(
+                err, f"live demo: {what}"))  # fmt: skip
+            progress(1.0)
+        click.echo(f"demo files {'written to' if made else 'found in'} {files.folder}:"
+                   f" a {files.duration:g} s cut at {files.spindle_speed:g} min^-1,"
+                   f" {files.flutes} flutes")
+        machine_path, stage_path, friction_path = files.machine, files.stage, files.friction
+        source_text = f"replay:{files.cut}"
+        spindle_speed = spindle_speed or files.spindle_speed
+        flutes = flutes or files.flutes
+    missing = [name for name, v in (("--machine", machine_path), ("--stage", stage_path),
+                                    ("--spindle-speed", spindle_speed), ("--flutes", flutes),
+                                    ("--source", source_text)) if v is None]  # fmt: skip
+    if missing:
+        raise click.UsageError(f"missing {', '.join(missing)} (or use --demo)")
+    try:
+        source = parse_source(source_text)
+    except ValueError as exc:
+        raise click.BadParameter(str(exc), param_hint="'--source'") from None
+    with fail_on_error():
+        machine = load_machine(machine_path)
+        stage = load_stage(stage_path, machine)
+        settings = EstimatorSettings.for_machine(machine, method)
+        fmap = None
+        if friction_path is not None:
+            fmap = load_friction(friction_path)
+            for message in check_friction(fmap, settings, stage, str(friction_path)):
+                warn(err, message)
+        else:
+            warn(err, "no --friction map: the estimate includes the friction force")
+        run_info = {"machine": str(machine_path), "stage": str(stage_path),
+                    "friction": str(friction_path or ""), "method": method,
+                    "lag_compensation": settings.lag_compensation}  # fmt: skip
+        live = LiveRun(LiveSettings(
+            machine=machine, stage=stage, friction=fmap, settings=settings,
+            spindle_speed=spindle_speed, flutes=flutes, source=source, host=host, port=port,
+            events=events_path, archive=archive_dir, exit_at_end=exit_at_end, rate=rate,
+            monitors=None, run_info=run_info,
+        ), log=lambda line: click.echo(line))  # fmt: skip
+        if live.archive_folder is not None:
+            click.echo(f"archive: {live.archive_folder}")
+        asyncio.run(live.serve())

@@ -1,0 +1,127 @@
+"""The files of ``cutforce live --demo``: a long simulated cut and what estimating it needs.
+
+What a user of a real machine has before going live, made on the virtual stage
+``paper2016`` as ``cutforce demo`` makes it (machine file with catalog values only, stage
+identified from a simulated sweep, a friction map from five idling runs of the cutting
+trajectory, the first two discarded), plus one long cutting test to replay. The folder is
+reused when it holds the files of the same parameters (``live-demo.json``), so a second
+start is immediate.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+from cutforce import simulation
+from cutforce.demo import DEMO_PRESET, ProgressFactory, identify_virtual_stage
+from cutforce.estimation import EstimatorSettings, build_friction_map, read_traces
+from cutforce.friction import save_friction
+from cutforce.io import save_trace
+from cutforce.io.atomic import atomic_write_text
+from cutforce.studies import DISCARD_RUNS, IDLE_RUNS, run_seed
+
+__all__ = ["LIVE_DEMO_DURATION", "LIVE_DEMO_SPEED", "LiveDemoFiles", "prepare_live_demo"]
+
+LIVE_DEMO_SPEED = 7000.0
+"""[min⁻¹] The paper's speed with a visible runout line (119 Hz) beside the 233 Hz tooth pass."""
+LIVE_DEMO_DURATION = 60.0
+"""[s] of full engagement in the replayed cut."""
+
+
+@dataclass(frozen=True)
+class LiveDemoFiles:
+    """The demo folder's files.
+
+    Parameters
+    ----------
+    folder : Path
+    machine, stage, friction, cut : Path
+        Machine file, stage file, friction map (MEDOB, lag compensation), cut trace.
+    spindle_speed : float
+        [min⁻¹].
+    flutes : int
+    duration : float
+        [s] of full engagement.
+    seed : int
+    """
+
+    folder: Path
+    machine: Path
+    stage: Path
+    friction: Path
+    cut: Path
+    spindle_speed: float
+    flutes: int
+    duration: float
+    seed: int
+
+    def parameters(self) -> dict[str, object]:
+        """Return what the files were made with (``live-demo.json``)."""
+        return {"preset": DEMO_PRESET, "spindle_speed": self.spindle_speed,
+                "flutes": self.flutes, "duration": self.duration, "seed": self.seed}  # fmt: skip
+
+
+def _files(folder: Path, speed: float, flutes: int, duration: float, seed: int) -> LiveDemoFiles:
+    tag = f"{round(speed):05d}"
+    return LiveDemoFiles(folder, folder / "machine.toml", folder / "stage.toml",
+                         folder / f"friction-{tag}.parquet", folder / f"cut-{tag}.parquet",
+                         speed, flutes, duration, seed)  # fmt: skip
+
+
+def prepare_live_demo(
+    folder: Path,
+    *,
+    spindle_speed: float = LIVE_DEMO_SPEED,
+    duration: float = LIVE_DEMO_DURATION,
+    seed: int = 0,
+    progress: ProgressFactory | None = None,
+) -> tuple[LiveDemoFiles, bool]:
+    """Make (or find) the demo's files.
+
+    Parameters
+    ----------
+    folder : Path
+        Created if missing.
+    spindle_speed : float
+        [min⁻¹].
+    duration : float
+        [s] of full engagement of the cut (and of the idling runs).
+    seed : int
+        Base seed (:func:`~cutforce.studies.run_seed`).
+    progress : callable, optional
+        Progress display factory.
+
+    Returns
+    -------
+    files : LiveDemoFiles
+    made : bool
+        False when the folder already held them.
+    """
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    cfg = simulation.load_preset(DEMO_PRESET)
+    files = _files(folder, spindle_speed, cfg.cutting.flutes, duration, seed)
+    marker = folder / "live-demo.json"
+    present = all(p.is_file() for p in (files.machine, files.stage, files.friction, files.cut))
+    if present and marker.is_file() and json.loads(marker.read_text()) == files.parameters():
+        return files, False
+    ident = identify_virtual_stage(cfg, folder, seed, progress)
+    idle_paths = []
+    for run in range(1, IDLE_RUNS + 2):
+        scenario = "idle" if run <= IDLE_RUNS else "cut"
+        trace = simulation.simulate(cfg, scenario, spindle_speed=spindle_speed, run=run,
+                                    seed=run_seed(seed, spindle_speed, run), duration=duration)
+        path = files.cut if scenario == "cut" else folder / "traces" / f"idle-run{run}.parquet"
+        path.parent.mkdir(exist_ok=True)
+        save_trace(trace.without_truth(), path)  # what the machine logs: no true force
+        if scenario == "idle":
+            idle_paths.append(path)
+    settings = EstimatorSettings.for_machine(ident.machine)
+    fmap = build_friction_map(read_traces(idle_paths, ident.machine), ident.stage, settings,
+                              discard=DISCARD_RUNS, stage_label="stage.toml")  # fmt: skip
+    save_friction(fmap, files.friction)
+    atomic_write_text(marker, json.dumps(files.parameters(), indent=1) + "\n")
+    return files, True
+
