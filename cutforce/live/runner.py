@@ -186,6 +186,7 @@ class LiveRun:
         self._sock = socket.socket(family, socket.SOCK_STREAM)
         self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         self._sock.bind((s.host, s.port))  # a busy port fails here, before anything runs
+        self._sock.listen(64)  # browsers may connect at once; served once uvicorn runs
         self.port = self._sock.getsockname()[1]
         config_uv = uvicorn.Config(create_app(self.hub), log_level="warning", lifespan="off",
                                    ws="websockets-sansio", timeout_graceful_shutdown=2)  # fmt: skip

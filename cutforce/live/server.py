@@ -90,6 +90,7 @@ class _Client:
     sent_samples: int = -1
     outbox: asyncio.Queue[str] = field(default_factory=asyncio.Queue)
     report: dict[str, Any] = field(default_factory=dict)  # what the page measured
+    lock: asyncio.Lock = field(default_factory=asyncio.Lock)  # one send at a time
     connected: float = field(default_factory=time.time)
 
 
@@ -202,10 +203,12 @@ class LiveHub:
         self.clients.add(client)
         receiver = asyncio.create_task(self._receive(client))
         try:
-            await websocket.send_text(self.hello())
+            async with client.lock:
+                await websocket.send_text(self.hello())
             while not self.closing and not receiver.done():
                 while not client.outbox.empty():
-                    await websocket.send_text(client.outbox.get_nowait())
+                    async with client.lock:
+                        await websocket.send_text(client.outbox.get_nowait())
                 now = time.monotonic()
                 samples = self.pipeline.counters.samples
                 fresh = samples != client.sent_samples or now - client.last_sent > 1.0
@@ -215,7 +218,8 @@ class LiveHub:
                     if data is not None:
                         client.in_flight += 1
                         client.last_sent, client.sent_samples = now, samples
-                        await websocket.send_bytes(data)
+                        async with client.lock:
+                            await websocket.send_bytes(data)
                 due = client.last_sent + 1.0 / UPDATE_RATE - time.monotonic()
                 await asyncio.sleep(min(max(due, 0.002), 0.02))
         except (WebSocketDisconnect, RuntimeError, OSError):
@@ -249,9 +253,10 @@ class LiveHub:
                 report = message.get("report")
                 if isinstance(report, dict):
                     client.report = report
-            elif kind == "ping":
-                client.outbox.put_nowait(json.dumps(
-                    {"type": "pong", "t": message.get("t"), "server": time.time()}))
+            elif kind == "ping":  # answered at once: the page's clock sync needs a short path
+                async with client.lock:
+                    await client.websocket.send_text(json.dumps(
+                        {"type": "pong", "t": message.get("t"), "server": time.time()}))
             elif kind == "acknowledge":
                 self.pipeline.alarms.acknowledge()
 

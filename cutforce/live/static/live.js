@@ -78,14 +78,14 @@ function onText(m) {
     state.alarms = [];
     for (const e of m.events) addAlarm(e, false);
     showRun();
-    renderAlarms();
+    state.alarmsDirty = true;
   } else if (m.type === "event") {
     addAlarm(m.event, true);
-    renderAlarms();
+    state.alarmsDirty = true;             // drawn on the next frame: a burst costs one render
   } else if (m.type === "alarms") {
     state.alarms = [];
     for (const e of m.events) addAlarm(e, false);
-    renderAlarms();
+    state.alarmsDirty = true;
   }
 }
 
@@ -113,6 +113,7 @@ function onUpdate(buffer) {
 }
 
 function frameLoop() {
+  if (state.alarmsDirty) { renderAlarms(); state.alarmsDirty = false; }
   const u = state.latest;
   if (u && u.header.seq !== state.drawnSeq) {
     const t0 = performance.now();
@@ -161,7 +162,8 @@ function drawForce(u) {
   const span = h.end - h.start;
   $("smooth-label").textContent = `low-pass ${Math.round(h.cutoff)} Hz`;
   const s = Plot.axes(f, [h.start - h.end, 0], yr, {
-    ylabel: h.smooth ? `force [N], low-pass ${Math.round(h.cutoff)} Hz` : "force [N], as estimated", xlabel: "time [s] before the newest sample",
+    ylabel: h.smooth ? `force [N], low-pass ${Math.round(h.cutoff)} Hz` : "force [N], as estimated",
+    xlabel: span < 1 ? "time before the newest sample" : "time [s] before the newest sample",
     xfmt: (t) => (span < 1 ? (t * 1000).toFixed(0) + " ms" : Plot.label(t)),
   });
   Plot.envelope(f, s, a.min, a.max, a.valid);
@@ -215,8 +217,8 @@ function drawTeeth(u) {
   }
   const lastRev = [];
   for (let i = Math.max(0, peaks.length - z); i < peaks.length; i++) lastRev[flutes[i]] = peaks[i];
-  $("teeth-note").textContent = lastRev.length ?
-    "last revolution: " + lastRev.map((p, k) => `flute ${k + 1} ${p === p ? p.toFixed(1) : "–"} N`).join(", ") : "";
+  $("teeth-note").innerHTML = lastRev.length ?
+    "last revolution: " + lastRev.map((p, k) => `<b style="color:${FLUTE_COLORS[k % FLUTE_COLORS.length]}">■ flute ${k + 1}</b> ${p === p ? p.toFixed(1) : "–"} N`).join(", ") : "";
 }
 
 // -- monitors, alarms, health ------------------------------------------------------------
@@ -240,6 +242,7 @@ function addAlarm(e, fresh) {
     state.alarmLatencies.push(e.shown_latency);
   }
   state.alarms.push(e);
+  if (state.alarms.length > 1000) state.alarms.splice(0, state.alarms.length - 1000);
   window.cutforce.alarms = state.alarms;
 }
 

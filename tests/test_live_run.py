@@ -1,0 +1,325 @@
+"""The live command end to end: replays, UDP and MQTT frames, the archive after a crash, the page.
+
+All traffic stays on 127.0.0.1; every wait is bounded. The stage, friction map and the
+replayed cut are the live demo's files, made once for a 6 s cut (:func:`prepare_live_demo`).
+Monitors are test-only objects with the ToolMonitor interface (tests/live_helpers.py).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import paho.mqtt.client as paho
+import pyarrow.parquet as pq
+import pytest
+from live_helpers import (
+    Running,
+    chromium_page,
+    free_port,
+    get_json,
+    limit_monitors,
+    mosquitto,
+    wait_for,
+)
+
+from cutforce.estimation import EstimatorSettings
+from cutforce.friction import load_friction
+from cutforce.identification.stage_file import load_stage
+from cutforce.io import load_trace
+from cutforce.live import LiveSettings, latest_run, parse_source, read_archive
+from cutforce.live.frames import encode_frame
+from cutforce.live_demo import prepare_live_demo
+from cutforce.machine import load_machine
+
+DOCS = Path(__file__).resolve().parents[1] / "docs"
+Q_MOTOR = 2 * math.pi / 131072  # the demo machine's encoders: 17 bit, 20 nm
+Q_TABLE = 20e-9
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    files, _ = prepare_live_demo(tmp_path_factory.mktemp("live-demo"), duration=6.0)
+    machine = load_machine(files.machine)
+    # the machine file a PLC sending encoder counts would have
+    frames_machine = files.folder / "machine-frames.toml"
+    frames_machine.write_text(
+        files.machine.read_text().split("\n[signals]")[0]
+        + "\n[signals]\nsample_period = 5e-05\n"
+        f'motor_angle = {{ column = "motor_counts", scale = {Q_MOTOR!r} }}\n'
+        f'table_position = {{ column = "table_counts", scale = {Q_TABLE!r} }}\n')
+    return {"files": files, "machine": machine, "stage": load_stage(files.stage, machine),
+            "friction": load_friction(files.friction), "trace": load_trace(files.cut),
+            "frames_machine": frames_machine}
+
+
+def settings(demo, source, **kw):
+    machine = kw.pop("machine", demo["machine"])
+    return LiveSettings(machine=machine, stage=demo["stage"], friction=demo["friction"],
+                        settings=EstimatorSettings.for_machine(machine), spindle_speed=7000.0,
+                        flutes=2, source=parse_source(source), port=0, **kw)
+
+
+def frames_of(trace, n=200, start=0, seq0=0):
+    """The trace as frames of n samples, encoder positions as int32 counts."""
+    out = []
+    for k, a in enumerate(range(start, len(trace), n)):
+        piece = trace.slice(a, min(a + n, len(trace)))
+        out.append(encode_frame(
+            seq0 + k, float(piece.time[0]), trace.sample_period,
+            piece.current.astype(np.float32),
+            np.round(piece.motor_angle / Q_MOTOR).astype(np.int64),
+            np.round(piece.table_position / Q_TABLE).astype(np.int64)))
+    return out
+
+
+# -- the command in a subprocess ---------------------------------------------------------
+
+
+class Command:
+    """``cutforce live ...`` in a subprocess; its output lines collected."""
+
+    def __init__(self, args, cwd):
+        self.proc = subprocess.Popen([sys.executable, "-m", "cutforce", "live", *args],
+                                     cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                     text=True)
+        self.lines: list[str] = []
+        threading.Thread(target=self._read, daemon=True).start()
+        line = wait_for(lambda: next((x for x in self.lines if "live view on" in x), None)
+                        or (self.proc.poll() is not None and "exited"), 60, "the page's address")
+        assert line != "exited", "\n".join(self.lines)
+        self.url = line.split("live view on ")[1].split()[0]
+
+    def _read(self):
+        for line in self.proc.stdout:
+            self.lines.append(line.rstrip())
+
+    def status(self):
+        return get_json(self.url + "api/status")
+
+    def wait(self, timeout):
+        try:
+            return self.proc.wait(timeout)
+        finally:
+            if self.proc.poll() is None:
+                self.proc.kill()
+                self.proc.wait(5)
+
+
+def cli_args(demo, source, *extra):
+    f = demo["files"]
+    return ["--machine", str(extra_machine(demo, source)), "--stage", str(f.stage),
+            "--friction", str(f.friction), "--spindle-speed", "7000", "--flutes", "2",
+            "--source", source, "--port", "0", *extra]
+
+
+def extra_machine(demo, source):
+    return demo["frames_machine"] if source.startswith("udp") else demo["files"].machine
+
+
+def test_a_replay_at_real_time_drops_no_sample(demo, tmp_path):
+    """The shorter run of the 10-minute target: every sample of the file estimated and kept."""
+    cmd = Command(cli_args(demo, f"replay:{demo['files'].cut}", "--archive", "arch",
+                           "--events", "events.jsonl", "--exit-at-end"), tmp_path)
+    assert cmd.wait(60) == 0, "\n".join(cmd.lines)
+    run = read_archive(latest_run(tmp_path / "arch"))
+    trace = demo["trace"]
+    assert run.estimate.num_rows == len(trace)
+    np.testing.assert_allclose(np.diff(run.estimate.column("time").to_numpy()),
+                               trace.sample_period, rtol=1e-6)
+    assert run.breaks.column("reason").to_pylist() == ["start"]
+    assert run.run["method"] == "medob"
+    assert run.run["friction"].endswith(".parquet")
+    assert (tmp_path / "events.jsonl").read_text() == ""  # the command has no monitor yet
+    assert any(f"{len(trace)} samples" in x for x in cmd.lines)
+
+
+def test_the_archive_survives_sigkill_up_to_the_last_second(demo, tmp_path):
+    cmd = Command(cli_args(demo, f"replay:{demo['files'].cut}", "--archive", "arch"), tmp_path)
+    wait_for(lambda: cmd.status()["health"]["estimated"] >= 50_000, 20, "2.5 s of samples")
+    estimated = cmd.status()["health"]["estimated"]
+    os.kill(cmd.proc.pid, signal.SIGKILL)
+    assert cmd.wait(10) == -signal.SIGKILL
+    folder = latest_run(tmp_path / "arch")
+    for path in (folder / "estimate").glob("*.parquet"):  # every file written is whole
+        pq.read_table(path)
+    rows = read_archive(folder).estimate
+    assert estimated - 20_000 <= rows.num_rows <= estimated + 5_000  # at most 1 s lost
+    t = rows.column("time").to_numpy()
+    np.testing.assert_allclose(np.diff(t), 50e-6, rtol=1e-6)  # in order, nothing doubled
+
+
+def test_a_udp_source_and_ctrl_c_ends_cleanly_with_everything_archived(demo, tmp_path):
+    port = free_port()
+    cmd = Command(cli_args(demo, f"udp://127.0.0.1:{port}", "--archive", "arch"), tmp_path)
+    frames = frames_of(demo["trace"].slice(0, 20_000), n=100)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        for k, f in enumerate(frames):
+            s.sendto(f, ("127.0.0.1", port))
+            if k % 10 == 9:
+                time.sleep(0.005)
+    wait_for(lambda: cmd.status()["health"]["estimated"] == 20_000, 20, "all samples")
+    cmd.proc.send_signal(signal.SIGINT)
+    assert cmd.wait(15) == 0, "\n".join(cmd.lines)
+    run = read_archive(latest_run(tmp_path / "arch"))
+    assert run.estimate.num_rows == 20_000
+    # the same estimate as the replay of the same samples (counts scaled back exactly)
+    np.testing.assert_allclose(run.estimate.column("time").to_numpy()[:3] + 0.00075,
+                               demo["trace"].time[:3], atol=1e-9)
+
+
+# -- in this process (a run in a thread) -----------------------------------------------------
+
+
+def test_lost_late_and_restarted_udp_frames_are_counted_marked_and_the_stream_resumes(demo):
+    port = free_port()
+    made = []
+    live = Running(settings(demo, f"udp://127.0.0.1:{port}", machine=load_machine(
+        demo["frames_machine"]), monitors=limit_monitors(1e9, made=made)))
+    try:
+        frames = frames_of(demo["trace"].slice(0, 4000), n=200)  # 20 frames
+        order = [*range(0, 5), 6, 5, *range(7, 20)]  # 5 comes after 6: lost, then late
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            for k in order:
+                s.sendto(frames[k], ("127.0.0.1", port))
+                time.sleep(0.002)
+            wait_for(lambda: live.status()["health"]["frames"]["frames"] == 19, 10, "19 frames")
+            time.sleep(0.7)  # silence, then the sender starts over from frame 0
+            for f in frames[:5]:
+                s.sendto(f, ("127.0.0.1", port))
+                time.sleep(0.002)
+            h = wait_for(lambda: (h := live.status()["health"])["frames"]["frames"] == 24 and h,
+                         10, "24 frames")
+        assert h["frames"]["lost"] == 1
+        assert h["frames"]["late"] == 1
+        assert h["frames"]["restarts"] == 2
+        assert h["breaks"] == 2
+        assert h["estimated"] == 24 * 200
+        assert h["stream"] == 2
+        assert made[0].resets == 2  # the monitors start over at each break
+        assert h["source"] == f"udp://127.0.0.1:{port}"
+    finally:
+        live.stop()
+
+
+def test_mqtt_frames_in_events_out_and_the_broker_may_go_and_come_back(demo):
+    port = free_port()
+    topic = "cutforce/test/mill"
+    trace = demo["trace"]
+    received, status = [], []
+
+    def on_message(client, userdata, message):
+        (received if message.topic.endswith("/events") else status).append(message.payload)
+
+    with mosquitto(port) as broker:
+        live = Running(settings(demo, f"mqtt://127.0.0.1:{port}/{topic}", machine=load_machine(
+            demo["frames_machine"]), monitors=limit_monitors(45.0)))
+        watcher = paho.Client(paho.CallbackAPIVersion.VERSION2)
+        watcher.on_message = on_message
+        watcher.connect("127.0.0.1", port)
+        watcher.subscribe([(topic + "/events", 1), (topic + "/status", 1)])
+        watcher.loop_start()
+        sender = paho.Client(paho.CallbackAPIVersion.VERSION2)
+        sender.connect("127.0.0.1", port)
+        sender.loop_start()
+        try:
+            wait_for(lambda: live.status()["health"]["mqtt"]["connected"], 10, "the link")
+            frames = frames_of(trace.slice(0, 30_000), n=500)
+            for f in frames[:30]:
+                sender.publish(topic, f, qos=1).wait_for_publish(5)
+            h = wait_for(lambda: (h := live.status()["health"])["samples"] == 15_000 and h, 10,
+                         "the first 15 000 samples")
+            assert h["breaks"] == 0
+            assert h["frames"]["lost"] == 0
+            events = live.run.pipeline.alarms.events
+            assert events, "the cut's force crosses 45 N"
+            wait_for(lambda: len(received) == len(events), 10, "the events on TOPIC/events")
+            sent = [json.loads(p) for p in received]
+            assert [e["time"] for e in sent] == [e["time"] for e in events]
+            assert sent[0]["kind"] == "overload"
+            assert sent[0]["threshold"] == 45.0
+            assert b"online" in status
+            # the broker goes away and comes back on the same port
+            broker.terminate()
+            broker.wait(5)
+            sender.loop_stop()
+            watcher.loop_stop()
+            wait_for(lambda: not live.status()["health"]["mqtt"]["connected"], 10, "disconnect")
+            with mosquitto(port):
+                wait_for(lambda: live.status()["health"]["mqtt"]["connected"], 15, "reconnect")
+                again = paho.Client(paho.CallbackAPIVersion.VERSION2)
+                again.connect("127.0.0.1", port)
+                again.loop_start()
+                for f in frames[30:]:
+                    again.publish(topic, f, qos=1).wait_for_publish(5)
+                h = wait_for(lambda: (h := live.status()["health"])["samples"] == 30_000 and h,
+                             10, "the samples after the broker came back")
+                again.loop_stop()
+                assert h["mqtt"]["connects"] == 2
+                assert h["breaks"] == 0  # frames continue: the stream is continuous
+        finally:
+            live.stop()
+            for client in (sender, watcher):
+                client.loop_stop()
+
+
+def test_the_page_loads_updates_shows_the_alarm_in_time_and_survives_a_reload(demo, tmp_path):
+    made = []
+    live = Running(settings(demo, f"replay:{demo['files'].cut}",
+                            monitors=limit_monitors(45.0, armed_after=math.inf, made=made)))
+    try:
+        with chromium_page() as (page, errors):
+            page.goto(live.run.url)
+            page.wait_for_function("window.cutforce.updates > 20")
+            armed = live.run.pipeline.newest_time + 0.2
+            made[0].armed_after = armed  # the alarm comes while the page watches
+            header = page.evaluate("window.cutforce.lastHeader")
+            assert header["arrays"][0][0] == "min"
+            assert header["arrays"][0][1] > 500
+            lat = page.evaluate("window.cutforce.latency")
+            assert lat["n"] > 20
+            assert lat["p50"] > 0
+            assert lat["p95"] > 0
+            # the alarm of the (test) monitor: listed, bannered, within 0.5 s of its time
+            page.wait_for_function("window.cutforce.alarms.length > 0", timeout=8_000)
+            alarm = page.evaluate("window.cutforce.alarms[0]")
+            assert alarm["kind"] == "overload"
+            assert alarm["time"] > armed - 0.01
+            assert 0 < alarm["shown_latency"] <= 0.5
+            assert page.locator("#alarms tbody tr[data-kind=overload]").count() >= 1
+            assert page.locator("#banner").is_visible()
+            assert "test monitor: force above 45 N" in page.locator("#banner-text").inner_text()
+            page.click("#windows button[data-window='0.2']")
+            page.wait_for_function(
+                "Math.abs(window.cutforce.lastHeader.end - window.cutforce.lastHeader.start"
+                " - 0.2) < 1e-6")
+            time.sleep(0.5)
+            target = tmp_path / "live.png"
+            page.screenshot(path=str(target))
+            assert target.stat().st_size > 20_000
+            if os.environ.get("CUTFORCE_DOCS_SCREENSHOT") == "1":  # docs/live.png, on request
+                shutil.copyfile(target, DOCS / "live.png")
+            # the browser goes and comes back: the command goes on, the page resumes
+            before = live.status()["health"]["samples"]
+            page.reload()
+            page.wait_for_function("window.cutforce.updates > 5")
+            assert page.evaluate("window.cutforce.alarms.length") >= 1  # the list is kept
+            assert live.status()["health"]["samples"] > before
+            assert errors == []
+        page_reports = live.run.hub.reports
+        assert len(page_reports) == 2
+        assert page_reports[0]["updates"] > 20
+    finally:
+        live.stop()
+    assert made
+    assert not live.run.pipeline.counters.refused
