@@ -103,7 +103,8 @@ def free_port() -> int:
 
 
 def need(tool: str, env: str, package: str) -> str:
-    path = shutil.which(tool) or (tool if os.path.isfile(tool) else None)
+    path = (shutil.which(tool) or shutil.which(tool, path="/usr/sbin:/usr/bin")
+            or (tool if os.path.isfile(tool) else None))
     if path is None:
         if os.environ.get(env) == "1":
             pytest.skip(f"{tool} not installed ({env}=1)")

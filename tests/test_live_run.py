@@ -323,3 +323,24 @@ def test_the_page_loads_updates_shows_the_alarm_in_time_and_survives_a_reload(de
         live.stop()
     assert made
     assert not live.run.pipeline.counters.refused
+
+
+def test_the_sender_in_docs_live_md_feeds_a_udp_source(demo):
+    text = (DOCS / "live.md").read_text(encoding="utf-8")
+    code = text.split("A sender in Python", 1)[1].split("```python\n", 1)[1].split("```", 1)[0]
+    namespace: dict = {}
+    exec(compile(code, "docs/live.md", "exec"), namespace)
+    port = free_port()
+    live = Running(settings(demo, f"udp://127.0.0.1:{port}",
+                            machine=load_machine(demo["frames_machine"])))
+    try:
+        trace = demo["trace"].slice(0, 10_000)
+        namespace["send_frames"](trace.current, np.round(trace.motor_angle / Q_MOTOR),
+                                 np.round(trace.table_position / Q_TABLE), port=port,
+                                 t0=float(trace.time[0]), paced=True)
+        h = wait_for(lambda: (h := live.status()["health"])["estimated"] == 10_000 and h, 10,
+                     "the documented sender's samples")
+        assert h["frames"]["frames"] == 100
+        assert h["frames"]["lost"] == h["frames"]["malformed"] == h["breaks"] == 0
+    finally:
+        live.stop()

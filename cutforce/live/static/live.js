@@ -15,7 +15,8 @@ const state = {
   forceRange: new Plot.Range(5), teethRange: new Plot.Range(5),
 };
 // What a test or the benchmark reads from the page.
-window.cutforce = { updates: 0, latency: null, rate: 0, alarms: [], connected: false, lastHeader: null };
+window.cutforce = { updates: 0, latency: null, rate: 0, alarms: [], connected: false, lastHeader: null,
+                    latencies: [] };
 
 const $ = (id) => document.getElementById(id);
 const serverNow = () => Date.now() / 1000 + state.offset;
@@ -126,7 +127,9 @@ function frameLoop() {
     while (state.draws.length && now - state.draws[0] > 1000) state.draws.shift();
     if (u.header.entered !== null) {
       // sample-to-screen: the newest sample entered the command at `entered` (its clock)
-      state.latencies.push(serverNow() - u.header.entered);
+      const latency = serverNow() - u.header.entered;
+      state.latencies.push(latency);
+      if (window.cutforce.latencies.length < 1e6) window.cutforce.latencies.push(latency);
       if (state.latencies.length > 600) state.latencies.shift();
     }
     const report = {
