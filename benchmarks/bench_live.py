@@ -97,7 +97,7 @@ def run_live(files, browser: bool) -> dict:
     from cutforce.live import latest_run, read_archive
 
     with tempfile.TemporaryDirectory() as d:
-        proc, url, lines = start(files, Path(d))
+        proc, url, _ = start(files, Path(d))
         result: dict = {}
         if browser:
             from playwright.sync_api import sync_playwright
@@ -123,7 +123,7 @@ def run_live(files, browser: bool) -> dict:
                     try:
                         rates.append(page.evaluate("window.cutforce.rate"))
                         lat = page.evaluate("window.cutforce.latencies")
-                    except Exception:  # noqa: BLE001 - the command ended meanwhile
+                    except Exception:
                         break
                     if now >= start_at and now - last >= 5.0:
                         try:
