@@ -18,7 +18,8 @@ import pytest
 from click.testing import CliRunner
 
 from cutforce.cli import main
-from cutforce.observers.base import ForceObserver
+from cutforce.estimation import friction as friction_module
+from cutforce.estimation.estimator import StreamingEstimator
 from cutforce.simulation import load_preset, nominal_stage
 from cutforce.studies import (
     BandwidthResult,
@@ -161,19 +162,19 @@ def test_lag_compensation_lowers_the_medob_error_up_to_10000(sweep):
 
 def test_studies_use_the_given_stage_and_never_see_the_true_force(monkeypatch):
     seen = []
-    original = ForceObserver._estimate_with_motion
-    original_estimate = ForceObserver.estimate
+    original_run = friction_module._IdleRun.__init__
+    original_estimate = StreamingEstimator.process
 
-    def guarded_motion(self, trace):
-        seen.append(trace.force_true is None)
-        return original(self, trace)
+    def guarded_run(self, source):
+        seen.append(getattr(source, "force_true", None) is None)
+        return original_run(self, source)
 
-    def guarded_estimate(self, trace):
-        seen.append(trace.force_true is None)
-        return original_estimate(self, trace)
+    def guarded_estimate(self, chunk):
+        seen.append(chunk.force_true is None)
+        return original_estimate(self, chunk)
 
-    monkeypatch.setattr(ForceObserver, "_estimate_with_motion", guarded_motion)
-    monkeypatch.setattr(ForceObserver, "estimate", guarded_estimate)
+    monkeypatch.setattr(friction_module._IdleRun, "__init__", guarded_run)
+    monkeypatch.setattr(StreamingEstimator, "process", guarded_estimate)
     cfg = load_preset("paper2016")
     good = spindle_sweep_study(cfg, [7000.0], methods=["medob"], cut_duration=0.2)
     wrong = nominal_stage(cfg).replace(table_mass=2.0 * cfg.nominal.table_mass, source="wrong")

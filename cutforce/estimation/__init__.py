@@ -8,19 +8,21 @@ one module per step:
   of one estimate (:class:`EstimatorSettings`: method, lag compensation, catalog encoder
   resolutions).
 * :mod:`~cutforce.estimation.reading`: traces read with the machine file's ``[signals]``
-  mapping (:func:`read_trace`).
+  mapping (:func:`read_trace`; as a stream, anew at each call: :class:`TraceFile`).
 * :mod:`~cutforce.estimation.motion`: where and how fast a trace moves at feed
-  (:func:`feed_motion`); idle runs must repeat one trajectory (:func:`check_idle_trajectory`).
+  (:func:`feed_motion`, streamed: :class:`FeedTracker`, percentiles from a
+  :class:`SpeedHistogram`); idle runs must repeat one trajectory
+  (:func:`check_idle_trajectory`).
 * :mod:`~cutforce.estimation.friction`: friction maps from idling runs
   (:func:`build_friction_map`, which runs the estimate's observer), the check that a map
   serves an estimate (:func:`check_friction`) and the choice among several
   (:func:`select_friction`).
-* :mod:`~cutforce.estimation.estimator`: one trace through the observer
-  (:func:`estimate_force`).
+* :mod:`~cutforce.estimation.estimator`: traces through the observer, chunk by chunk
+  (:class:`StreamingEstimator`) or whole (:func:`estimate_force`).
 * :mod:`~cutforce.estimation.compare`: one cut with every method and lag setting, scored
   (:func:`compare_cut`); :mod:`~cutforce.estimation.sweep`: the error over spindle speed.
 * :mod:`~cutforce.estimation.estimates`: estimate files (:func:`write_estimate`,
-  :func:`load_estimate`; the layout is documented there).
+  streamed :class:`EstimateWriter`, :func:`load_estimate`; the layout is documented there).
 * :mod:`~cutforce.estimation.jobs`: one input, one output file per batch task
   (:func:`run_estimate`, for :mod:`cutforce.batch`).
 
@@ -39,12 +41,14 @@ from cutforce.estimation.estimates import (
     ESTIMATE_METADATA_KEY,
     OUTPUT_SUFFIXES,
     EstimateFile,
+    EstimateWriter,
     load_estimate,
     write_estimate,
 )
-from cutforce.estimation.estimator import estimate_force
+from cutforce.estimation.estimator import StreamingEstimator, estimate_force
 from cutforce.estimation.friction import (
     FrictionChoice,
+    RunSource,
     build_friction_map,
     check_friction,
     friction_maps,
@@ -55,19 +59,25 @@ from cutforce.estimation.jobs import EstimateJob, EstimateSummary, output_paths,
 from cutforce.estimation.motion import (
     FEED_TOLERANCE,
     TRAJECTORY_OVERLAP,
+    FeedTracker,
+    SpeedHistogram,
+    check_feed_motions,
     check_idle_trajectory,
+    check_sample_periods,
     feed_motion,
 )
-from cutforce.estimation.reading import read_trace, read_traces
+from cutforce.estimation.reading import TraceFile, read_trace, read_traces
 from cutforce.estimation.sweep import SpindleSweepRecord, SpindleSweepResult
 
 __all__ = [
     "CROP_MARGIN", "DEFAULT_DESIGN", "DEFAULT_SETTINGS", "DISCARD_RUNS",
     "ESTIMATE_METADATA_KEY", "FEED_TOLERANCE", "OUTPUT_SUFFIXES", "TRAJECTORY_OVERLAP",
     "CutComparison", "EstimateFile", "EstimateJob", "EstimateRun", "EstimateSummary",
-    "EstimatorDesign", "EstimatorSettings", "FrictionChoice", "SpindleSweepRecord",
-    "SpindleSweepResult", "build_friction_map", "check_friction", "check_idle_trajectory",
-    "compare_cut", "estimate_force", "feed_motion", "friction_maps", "load_estimate",
-    "output_paths", "read_trace", "read_traces", "run_estimate", "select_friction",
-    "stage_fingerprint", "write_estimate",
+    "EstimateWriter", "EstimatorDesign", "EstimatorSettings", "FeedTracker", "FrictionChoice",
+    "RunSource", "SpeedHistogram", "SpindleSweepRecord", "SpindleSweepResult",
+    "StreamingEstimator", "TraceFile", "build_friction_map", "check_feed_motions",
+    "check_friction", "check_idle_trajectory", "check_sample_periods", "compare_cut",
+    "estimate_force", "feed_motion", "friction_maps", "load_estimate", "output_paths",
+    "read_trace", "read_traces", "run_estimate", "select_friction", "stage_fingerprint",
+    "write_estimate",
 ]  # fmt: skip

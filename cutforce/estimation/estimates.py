@@ -18,14 +18,15 @@ One row per input sample, columns:
 
 CSV: a header line and one row per sample, nothing else (floats as the shortest text that
 reads back exactly, ``nan``, ``true``/``false``), so spreadsheets, pandas and numpy read it as
-is. Parquet: float64 columns and a bool ``valid``, with the provenance (method, delay, LPF
-sections, input, stage, friction map) as JSON in the schema metadata under
-:data:`ESTIMATE_METADATA_KEY`. Both are written atomically (temporary file, then rename).
+is (pyarrow's CSV writer formats the floats). Parquet: float64 columns and a bool ``valid``,
+with the provenance (method, delay, LPF sections, input, stage, friction map, resampling) as
+JSON in the schema metadata under :data:`ESTIMATE_METADATA_KEY`. Both are written chunk by
+chunk (:class:`EstimateWriter`) into a temporary file that is renamed when complete.
 """
 
 from __future__ import annotations
 
-import io
+import contextlib
 import json
 import os
 from dataclasses import dataclass
@@ -34,15 +35,16 @@ from typing import Any
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 
 from cutforce._version import __version__
-from cutforce.io.atomic import atomic_write
+from cutforce.io.atomic import AtomicTarget
 from cutforce.observers import ForceEstimate
 
 __all__ = [
-    "ESTIMATE_METADATA_KEY", "OUTPUT_SUFFIXES", "EstimateFile", "load_estimate",
-    "write_estimate",
+    "ESTIMATE_METADATA_KEY", "OUTPUT_SUFFIXES", "ROW_GROUP_ROWS", "EstimateFile",
+    "EstimateWriter", "load_estimate", "write_estimate",
 ]  # fmt: skip
 
 ESTIMATE_METADATA_KEY = b"cutforce.estimate"
@@ -51,49 +53,150 @@ OUTPUT_SUFFIXES: tuple[str, ...] = (".csv", ".parquet")
 """Suffixes that make ``-o`` a file (one input); anything else is a folder."""
 
 
+ROW_GROUP_ROWS = 1 << 20
+"""Rows per Parquet row group of a streamed estimate (chunks are gathered up to it)."""
+
+
+class EstimateWriter:
+    """Write an estimate chunk by chunk to ``path`` (``.csv`` or ``.parquet``), atomically.
+
+    The rows go into a temporary file beside ``path`` (CSV: one write per chunk; Parquet:
+    a row group per :data:`ROW_GROUP_ROWS` rows); :meth:`close` renames it to ``path``,
+    :meth:`abort` removes it, and a ``with`` block aborts when it raises, so a failure
+    mid-stream leaves neither an output nor a temporary file. The layout is in the module
+    docstring; ``meta`` (JSON-serialisable) joins the Parquet provenance, with the
+    method, delay and LPF of the first chunk.
+
+    Parameters
+    ----------
+    path : path-like
+        Output file; its directory must exist.
+    meta : dict, optional
+        Facts for the Parquet provenance (input, stage, friction map, ...).
+    """
+
+    def __init__(self, path: str | os.PathLike[str], meta: dict[str, Any] | None = None) -> None:
+        path = Path(path)
+        self.suffix = path.suffix.lower()
+        if self.suffix not in OUTPUT_SUFFIXES:
+            raise ValueError(f"{path}: output must end in .csv or .parquet")
+        self.path = path
+        self.meta = dict(meta or {})
+        self.rows = 0
+        self._target = AtomicTarget(path)
+        self._sink: pa.NativeFile | None = None
+        self._writer: pq.ParquetWriter | pacsv.CSVWriter | None = None
+        self._pending: list[pa.Table] = []
+        self._pending_rows = 0
+        self._names: list[str] | None = None
+
+    def __enter__(self) -> EstimateWriter:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, *_: object) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+
+    def write(self, estimate: ForceEstimate) -> None:
+        """Append the rows of one chunk's estimate (all chunks of one stream)."""
+        columns: dict[str, np.ndarray] = {"time": estimate.time, "force": estimate.force}
+        if estimate.force_measured is not None:
+            columns["force_measured"] = estimate.force_measured
+        columns["valid"] = estimate.valid.astype(bool)
+        if self._names is None:
+            self._open(estimate, list(columns))
+        elif list(columns) != self._names:
+            raise ValueError(f"{self.path}: a chunk has columns {list(columns)}, the first"
+                             f" had {self._names}")
+        table = pa.table(columns, schema=self._schema)
+        self.rows += table.num_rows
+        if isinstance(self._writer, pacsv.CSVWriter):
+            self._writer.write_table(table)
+            return
+        self._pending.append(table)
+        self._pending_rows += table.num_rows
+        if self._pending_rows >= ROW_GROUP_ROWS:
+            self._flush()
+
+    def _open(self, estimate: ForceEstimate, names: list[str]) -> None:
+        self._names = names
+        fields = [pa.field(n, pa.bool_() if n == "valid" else pa.float64()) for n in names]
+        if self.suffix == ".parquet":
+            provenance = {
+                "method": estimate.method,
+                "delay": estimate.delay,
+                "sample_period": estimate.sample_period,
+                "lpf_sos": estimate.lpf_sos.tolist(),
+                "units": {"time": "s", "force": "N", "force_measured": "N", "valid": "bool"},
+                "version": __version__,
+                **self.meta,
+            }
+            self._schema = pa.schema(
+                fields, metadata={ESTIMATE_METADATA_KEY: json.dumps(provenance).encode()}
+            )
+            self._sink = pa.OSFile(str(self._target.tmp), "wb")
+            self._writer = pq.ParquetWriter(self._sink, self._schema)
+        else:
+            self._schema = pa.schema(fields)
+            self._sink = pa.OSFile(str(self._target.tmp), "wb")
+            self._sink.write((",".join(names) + "\n").encode())
+            # shortest round-trip floats, nan/inf, true/false; no quotes (numbers only)
+            options = pacsv.WriteOptions(include_header=False, quoting_style="none")
+            self._writer = pacsv.CSVWriter(self._sink, self._schema, write_options=options)
+
+    def _flush(self) -> None:
+        if self._pending:
+            assert isinstance(self._writer, pq.ParquetWriter)
+            self._writer.write_table(pa.concat_tables(self._pending),
+                                     row_group_size=ROW_GROUP_ROWS)
+            self._pending, self._pending_rows = [], 0
+
+    def close(self) -> Path:
+        """Finish the file and rename it to ``path``; return ``path``.
+
+        Raises
+        ------
+        ValueError
+            If no chunk was written (nothing to write).
+        """
+        try:
+            if self._writer is None:
+                raise ValueError(f"{self.path}: no rows to write")
+            self._flush()
+            self._writer.close()
+            assert self._sink is not None
+            self._sink.close()
+            self._writer = self._sink = None
+        except BaseException:
+            self.abort()
+            raise
+        return self._target.commit()
+
+    def abort(self) -> None:
+        """Drop what was written: no output, no temporary file."""
+        for closing in (self._writer, self._sink):
+            with contextlib.suppress(Exception):
+                if closing is not None:
+                    closing.close()
+        self._writer = self._sink = None
+        self._pending = []
+        self._target.discard()
+
+
 def write_estimate(
     estimate: ForceEstimate, path: str | os.PathLike[str], meta: dict[str, Any] | None = None
 ) -> Path:
     """Write an estimate to ``path`` (``.csv`` or ``.parquet``), atomically.
 
-    The layout is in the module docstring; ``meta`` (JSON-serialisable) joins the Parquet
-    provenance. The directory must exist. Returns the path.
+    An :class:`EstimateWriter` given the whole estimate as one chunk. The layout is in the
+    module docstring; ``meta`` (JSON-serialisable) joins the Parquet provenance. The
+    directory must exist. Returns the path.
     """
-    path = Path(path)
-    suffix = path.suffix.lower()
-    if suffix not in OUTPUT_SUFFIXES:
-        raise ValueError(f"{path}: output must end in .csv or .parquet")
-    columns: dict[str, np.ndarray] = {"time": estimate.time, "force": estimate.force}
-    if estimate.force_measured is not None:
-        columns["force_measured"] = estimate.force_measured
-    columns["valid"] = estimate.valid.astype(bool)
-    if suffix == ".csv":
-        return atomic_write(path, lambda fh: _write_csv(fh, columns))
-    provenance = {
-        "method": estimate.method,
-        "delay": estimate.delay,
-        "sample_period": estimate.sample_period,
-        "lpf_sos": estimate.lpf_sos.tolist(),
-        "units": {"time": "s", "force": "N", "force_measured": "N", "valid": "bool"},
-        "version": __version__,
-        **(meta or {}),
-    }
-    table = pa.table(columns).replace_schema_metadata(
-        {ESTIMATE_METADATA_KEY: json.dumps(provenance).encode()}
-    )
-    return atomic_write(path, lambda fh: pq.write_table(table, fh))
-
-
-def _write_csv(fh: Any, columns: dict[str, np.ndarray]) -> None:
-    text = io.TextIOWrapper(fh, encoding="utf-8", newline="\n")
-    text.write(",".join(columns) + "\n")
-    cells = [c.tolist() for c in columns.values()]
-    for row in zip(*cells, strict=True):
-        # repr: the shortest text that reads back to the same float64
-        text.write(",".join(("true" if v else "false") if isinstance(v, bool) else repr(v)
-                            for v in row) + "\n")
-    text.flush()
-    text.detach()
+    with EstimateWriter(path, meta) as writer:
+        writer.write(estimate)
+    return writer.path
 
 
 @dataclass(frozen=True)

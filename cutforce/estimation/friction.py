@@ -21,7 +21,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -29,15 +29,22 @@ import numpy as np
 
 from cutforce._version import __version__
 from cutforce.estimation.design import DEFAULT_SETTINGS, DISCARD_RUNS, EstimatorSettings
-from cutforce.estimation.motion import FEED_TOLERANCE, check_idle_trajectory
+from cutforce.estimation.motion import (
+    FEED_TOLERANCE,
+    FeedTracker,
+    SpeedHistogram,
+    check_feed_motions,
+    check_sample_periods,
+)
 from cutforce.friction.map import FrictionMap
 from cutforce.friction.provenance import FrictionProvenance
-from cutforce.observers import make_observer
+from cutforce.observers import ForceObserver, ObserverOutput, make_observer
+from cutforce.observers._kernel import OK
 from cutforce.stage import StageParameters
-from cutforce.trace import Trace
+from cutforce.trace import Trace, TraceMeta
 
 __all__ = [
-    "FrictionChoice", "build_friction_map", "check_friction", "friction_maps",
+    "FrictionChoice", "RunSource", "build_friction_map", "check_friction", "friction_maps",
     "select_friction", "stage_fingerprint",
 ]  # fmt: skip
 
@@ -49,22 +56,39 @@ def stage_fingerprint(stage: StageParameters) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
+RunSource = Trace | Callable[[], Iterable[Trace]]
+"""An idling run: a trace in memory, or a callable that opens it anew as a stream of chunks
+(e.g. :class:`~cutforce.estimation.reading.TraceFile`), so that it can be read more than
+once."""
+
+
 def build_friction_map(
-    traces: Sequence[Trace],
+    traces: Sequence[RunSource],
     stage: StageParameters,
     settings: EstimatorSettings = DEFAULT_SETTINGS,
     *,
     discard: int = DISCARD_RUNS,
     stage_label: str = "",
+    progress: Callable[[float], None] | None = None,
     **observer_options: Any,
 ) -> FrictionMap:
     """Build the friction map for ``settings`` from idling runs of the cutting trajectory.
 
+    Each run is read as a stream of chunks, in memory that does not grow with it: a first
+    pass gives its feed motion (the trajectory check), its feed (``|meta.feed_rate|``,
+    else the 99th percentile of the observer's smoothed speed where valid, from a
+    :class:`~cutforce.estimation.motion.SpeedHistogram`) and the range of the positions it
+    keeps; runs without ``meta.feed_rate`` need a second pass for that range, once their
+    feed is known; the last pass bins the kept samples on the grid all runs share. Every
+    pass runs the same observer anew, so the map is the same for any chunking and for a
+    trace in memory.
+
     Parameters
     ----------
-    traces : sequence of Trace
-        Idling runs (no cutting) in the order they were made; they must repeat one
-        trajectory (:func:`~cutforce.estimation.motion.check_idle_trajectory`).
+    traces : sequence of Trace or callable
+        Idling runs (no cutting) in the order they were made (:data:`RunSource`); they
+        must repeat one trajectory
+        (:func:`~cutforce.estimation.motion.check_feed_motions`).
     stage : StageParameters
         The stage the estimate will use.
     settings : EstimatorSettings
@@ -74,6 +98,8 @@ def build_friction_map(
         Leading (warm-up) runs left out of the mean (paper: 2 of 5).
     stage_label : str
         Name of the stage (its file) for the provenance; default ``stage.source``.
+    progress : callable, optional
+        Called with the share of the passes done (0..1) after each pass over a run.
     **observer_options
         Further options of the observer (e.g. a ``chain`` for ``"kalman"``), on top of
         ``settings.observer_options()``.
@@ -82,49 +108,63 @@ def build_friction_map(
     -------
     FrictionMap
         With its provenance: method, lag setting, LPF, each run's feed motion, inputs,
-        stage and its fingerprint.
+        resampling, stage and its fingerprint.
 
     Raises
     ------
     ValueError
         If the runs do not share one trajectory, do not move, or too few remain.
     """
-    traces = list(traces)
+    runs = [_IdleRun(source) for source in traces]
     design = settings.design
     if discard < 0:
         raise ValueError(f"discard must be >= 0, got {discard}")
-    if len(traces) <= discard:
-        raise ValueError(f"{len(traces)} idling runs given but {discard} are to be"
+    if not runs:
+        raise ValueError("no idle runs given")
+    if len(runs) <= discard:
+        raise ValueError(f"{len(runs)} idling runs given but {discard} are to be"
                          " discarded: at least one must remain")
     for bad in ("friction", "sample_period", "velocity_cutoff"):
         if bad in observer_options:
             raise ValueError(f"observer option {bad!r} is set by build_friction_map")
-    motions = check_idle_trajectory(traces)
     options = {**settings.observer_options(), **observer_options}
 
-    samples, thresholds, feeds = [], [], []
-    for trace in traces:
-        obs = make_observer(settings.method, stage, sample_period=trace.sample_period,
-                            velocity_cutoff=design.velocity_cutoff, **options)
-        est, position, velocity = obs._estimate_with_motion(trace)
-        # the LPF output lags its input: bin it at the position it describes
-        lag = round(obs.lpf_group_delay / trace.sample_period)
-        if lag:
-            position = np.concatenate([np.full(lag, position[0]), position[:-lag]])
-            velocity = np.concatenate([np.full(lag, velocity[0]), velocity[:-lag]])
-        speed = np.abs(velocity)
-        if trace.meta.feed_rate:
-            feed = abs(float(trace.meta.feed_rate))
-        else:
-            feed = float(np.percentile(speed[est.valid], 99)) if est.valid.any() else 0.0
-        if not feed > 0:
-            raise ValueError(f"idling run {len(samples) + 1} does not move")
-        keep = est.valid & (speed >= design.speed_fraction * feed)
-        samples.append((position[keep], est.force[keep], np.sign(velocity[keep])))
-        thresholds.append(design.speed_fraction * feed)
-        feeds.append(feed)
+    def observer_of(period: float) -> ForceObserver:
+        return make_observer(settings.method, stage, sample_period=period,
+                             velocity_cutoff=design.velocity_cutoff, **options)
 
-    x0, curves = _binned(samples, design.bin_width, design.min_samples)
+    passes = 3 * len(runs)  # at most; known after the first pass over every run
+    done = 0
+
+    def step() -> None:
+        nonlocal done
+        done += 1
+        if progress is not None:
+            progress(done / passes)
+
+    for run in runs:
+        run.survey(observer_of, design.velocity_cutoff, design.speed_fraction)
+        step()
+    passes = done + len(runs) + sum(not r.feed_known for r in runs)
+    labels = [run.meta.source or f"run {i + 1}" for i, run in enumerate(runs)]
+    check_sample_periods(labels, [r.period for r in runs])
+    motions = check_feed_motions(labels, [r.tracker.result() for r in runs])
+    for k, run in enumerate(runs, start=1):
+        if not run.feed > 0:
+            raise ValueError(f"idling run {k} does not move")
+        if not run.feed_known:
+            run.kept_range(observer_of, design.speed_fraction)
+            step()
+    low = min(r.low for r in runs)
+    if not math.isfinite(low):
+        raise ValueError("no idling sample moves at the feed speed")
+    x0 = math.floor(low / design.bin_width) * design.bin_width
+    n_bins = math.floor((max(r.high for r in runs) - x0) / design.bin_width) + 1
+    curves = np.full((len(runs), 2, n_bins), np.nan)
+    for r, run in enumerate(runs):
+        curves[r] = run.curve(observer_of, design.speed_fraction, x0, design.bin_width,
+                              n_bins, design.min_samples)
+        step()
     mean, filled = _mean_curve(curves[discard:])
     diff = curves - mean[None]
     deviation = np.array([
@@ -132,8 +172,10 @@ def build_friction_map(
         for d in diff
     ])
     run_ids = tuple(
-        int(t.meta.run) if t.meta.run is not None else i + 1 for i, t in enumerate(traces)
+        int(r.meta.run) if r.meta.run is not None else i + 1 for i, r in enumerate(runs)
     )
+    feeds = [r.feed for r in runs]
+    thresholds = [design.speed_fraction * f for f in feeds]
     provenance = FrictionProvenance(
         method=settings.method,
         lag_compensation=bool(options.get("lag_compensation", True)),
@@ -146,12 +188,13 @@ def build_friction_map(
         min_samples=design.min_samples,
         feed_speeds=tuple(feeds),
         motions=tuple(motions),
-        inputs=tuple(t.meta.source or "" for t in traces),
+        inputs=tuple(r.meta.source or "" for r in runs),
         stage=stage_label or stage.source,
         stage_fingerprint=stage_fingerprint(stage),
-        sample_period=traces[0].sample_period,
+        sample_period=runs[0].period,
         filled_bins=filled,
         version=__version__,
+        resample=tuple(r.resample for r in runs),
     )
     return FrictionMap(
         position_start=x0,
@@ -169,25 +212,120 @@ def build_friction_map(
     )
 
 
-def _binned(
-    samples: list[tuple[np.ndarray, np.ndarray, np.ndarray]], bin_width: float, min_samples: int
-) -> tuple[float, np.ndarray]:
-    """Left edge of bin 0 and each run's mean force per bin, shape (n_runs, 2, n_bins)."""
-    all_pos = np.concatenate([s[0] for s in samples])
-    if all_pos.size == 0:
-        raise ValueError("no idling sample moves at the feed speed")
-    x0 = math.floor(all_pos.min() / bin_width) * bin_width
-    n_bins = math.floor((all_pos.max() - x0) / bin_width) + 1
-    curves = np.full((len(samples), 2, n_bins), np.nan)
-    for r, (pos, force, sign) in enumerate(samples):
-        idx = np.clip(((pos - x0) / bin_width).astype(np.int64), 0, n_bins - 1)
-        for row, s in ((0, 1.0), (1, -1.0)):
-            sel = sign == s
-            counts = np.bincount(idx[sel], minlength=n_bins)
-            sums = np.bincount(idx[sel], weights=force[sel], minlength=n_bins)
-            ok = counts >= min_samples
-            curves[r, row, ok] = sums[ok] / counts[ok]
-    return x0, curves
+class _IdleRun:
+    """One idling run read pass by pass: its feed, the range it keeps, its binned curve.
+
+    Each pass runs a new observer over the run's chunks and pairs every output with the
+    position and smoothed velocity the observer used for it, delayed by the LPF's
+    low-frequency group delay (whole samples, across chunk boundaries) so that the
+    filtered force is binned where it acted.
+    """
+
+    def __init__(self, source: RunSource) -> None:
+        self.source = source
+        self.meta = TraceMeta(sample_period=1.0)
+        self.period = math.nan
+        self.tracker = FeedTracker()
+        self.feed = math.nan
+        self.feed_known = False  # from meta.feed_rate: the first pass keeps the range
+        self.low, self.high = math.inf, -math.inf
+        self.resample = ""
+
+    def _chunks(self) -> Iterator[Trace]:
+        return iter((self.source,)) if isinstance(self.source, Trace) else iter(self.source())
+
+    def _outputs(
+        self, observer_of: Callable[[float], ForceObserver]
+    ) -> Iterator[tuple[Trace, ObserverOutput, np.ndarray, np.ndarray]]:
+        """Yield each chunk, the observer's output, the lag-delayed position and speed."""
+        observer = None
+        lag = 0
+        held: np.ndarray | None = None  # the last `lag` positions and velocities
+        for chunk in self._chunks():
+            if not len(chunk):
+                continue
+            if observer is None:
+                observer = observer_of(chunk.sample_period)
+                lag = round(observer.lpf_group_delay / chunk.sample_period)
+            out = observer.process_detailed(chunk.current, chunk.motor_angle,
+                                            chunk.table_position, motion=True)
+            assert out.position is not None
+            assert out.velocity is not None
+            motion = np.stack([out.position, out.velocity])
+            if lag:
+                if held is None:
+                    held = np.repeat(motion[:, :1], lag, axis=1)
+                joined = np.concatenate([held, motion], axis=1)
+                motion, held = joined[:, : len(chunk)], joined[:, len(chunk):]
+            yield chunk, out, motion[0], motion[1]
+
+    def survey(
+        self, observer_of: Callable[[float], ForceObserver], velocity_cutoff: float,
+        speed_fraction: float,
+    ) -> None:
+        """First pass: feed motion, sample period, metadata, feed and (feed known) range."""
+        tracker = FeedTracker(velocity_cutoff=velocity_cutoff, speed_fraction=speed_fraction)
+        self.tracker = tracker
+        histogram = SpeedHistogram()
+        first = True
+        for chunk, out, position, velocity in self._outputs(observer_of):
+            if first:
+                self.meta, self.period, first = chunk.meta, chunk.sample_period, False
+                method = chunk.meta.extra.get("resample", {})
+                self.resample = method.get("method", "") if isinstance(method, dict) else ""
+                if chunk.meta.feed_rate:
+                    self.feed = abs(float(chunk.meta.feed_rate))
+            tracker.add(chunk)
+            speed = np.abs(velocity)
+            if math.isfinite(self.feed):
+                self._extend(position, out.status == OK, speed, speed_fraction)
+            else:
+                histogram.add(speed[out.status == OK])
+        if first:
+            tracker.label = "idling run"
+            return
+        self.feed_known = math.isfinite(self.feed)
+        if not self.feed_known:
+            feed = histogram.percentile(99.0)
+            self.feed = feed if math.isfinite(feed) else 0.0
+
+    def _extend(self, position: np.ndarray, valid: np.ndarray, speed: np.ndarray,
+                speed_fraction: float) -> None:
+        kept = position[valid & (speed >= speed_fraction * self.feed)]
+        if kept.size:
+            self.low = min(self.low, float(kept.min()))
+            self.high = max(self.high, float(kept.max()))
+
+    def kept_range(
+        self, observer_of: Callable[[float], ForceObserver], speed_fraction: float
+    ) -> None:
+        """Find the range of the kept positions (a second pass where the feed was not known)."""
+        for _, out, position, velocity in self._outputs(observer_of):
+            self._extend(position, out.status == OK, np.abs(velocity), speed_fraction)
+
+    def curve(
+        self, observer_of: Callable[[float], ForceObserver], speed_fraction: float,
+        x0: float, bin_width: float, n_bins: int, min_samples: int,
+    ) -> np.ndarray:
+        """Last pass: the run's mean force per bin, shape (2, n_bins), NaN where too few.
+
+        Sums are added in sample order (``np.add.at``), as one ``np.bincount`` over the
+        whole run adds them, so the result does not depend on the chunking.
+        """
+        counts = np.zeros((2, n_bins), dtype=np.int64)
+        sums = np.zeros((2, n_bins))
+        for _, out, position, velocity in self._outputs(observer_of):
+            keep = (out.status == OK) & (np.abs(velocity) >= speed_fraction * self.feed)
+            pos, force, sign = position[keep], out.force[keep], np.sign(velocity[keep])
+            idx = np.clip(((pos - x0) / bin_width).astype(np.int64), 0, n_bins - 1)
+            for row, s in ((0, 1.0), (1, -1.0)):
+                sel = sign == s
+                counts[row] += np.bincount(idx[sel], minlength=n_bins)
+                np.add.at(sums[row], idx[sel], force[sel])
+        curve = np.full((2, n_bins), np.nan)
+        ok = counts >= min_samples
+        curve[ok] = sums[ok] / counts[ok]
+        return curve
 
 
 def _mean_curve(kept: np.ndarray) -> tuple[np.ndarray, int]:

@@ -14,15 +14,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from cutforce.estimation.design import EstimatorSettings
-from cutforce.estimation.estimates import OUTPUT_SUFFIXES, write_estimate
-from cutforce.estimation.estimator import estimate_force
-from cutforce.estimation.motion import FEED_TOLERANCE, feed_motion
-from cutforce.evaluation.metrics import score
+from cutforce.estimation.estimates import OUTPUT_SUFFIXES, EstimateWriter
+from cutforce.estimation.estimator import StreamingEstimator
+from cutforce.estimation.motion import FEED_TOLERANCE, FeedTracker
+from cutforce.evaluation.streaming import StreamingScore
 from cutforce.friction.map import FrictionMap
-from cutforce.io import read_any
+from cutforce.io import open_trace
 from cutforce.machine import Machine
 from cutforce.stage import StageParameters
 
@@ -48,6 +46,9 @@ class EstimateJob:
         :func:`~cutforce.estimation.friction.check_friction` beforehand).
     provenance : dict
         JSON-serialisable facts for the Parquet metadata (stage and friction files).
+    resample : {"hold", "linear"}, optional
+        Bring mapped channels of different sample periods onto the finest one (recorded
+        in the Parquet metadata); None refuses them.
     """
 
     source: Path
@@ -57,6 +58,7 @@ class EstimateJob:
     settings: EstimatorSettings
     friction: FrictionMap | None = None
     provenance: dict[str, Any] = field(default_factory=dict)
+    resample: str | None = None
 
 
 @dataclass(frozen=True)
@@ -97,15 +99,40 @@ class EstimateSummary:
 def run_estimate(job: EstimateJob) -> EstimateSummary:
     """Read one input, estimate its force, write the output, summarise (a batch task).
 
-    The output is written last and atomically: a failing input leaves no file. Errors are
-    ``ValueError`` or ``OSError`` with one line naming the input (or output) file.
+    Streamed: the input's chunks (:func:`~cutforce.io.open_trace`) go through a
+    :class:`~cutforce.estimation.estimator.StreamingEstimator` into an
+    :class:`~cutforce.estimation.estimates.EstimateWriter`, the summary is a
+    :class:`~cutforce.evaluation.streaming.StreamingScore` and the feed a
+    :class:`~cutforce.estimation.motion.FeedTracker`, so memory holds a few chunks whatever
+    the input's length. The output is complete or absent: a failing input leaves neither
+    the file nor a temporary one. Errors are ``ValueError`` or ``OSError`` with one line
+    naming the input (or output) file.
     """
-    trace = read_any(job.source, job.machine.signals).without_truth()
-    warnings = []
     made = None if job.friction is None else job.friction.feed_speed
-    if made is not None:
+    tracker = FeedTracker() if made is not None else None
+    estimator = StreamingEstimator(job.stage, job.friction, job.settings)
+    scores = StreamingScore()
+    stream = open_trace(job.source, job.machine.signals, resample=job.resample)
+    meta: dict[str, Any] = {"source": str(job.source), **job.provenance}
+    with EstimateWriter(job.output, meta) as writer:
+        for chunk in stream:
+            if not writer.rows and "resample" in chunk.meta.extra:
+                writer.meta["resample"] = chunk.meta.extra["resample"]
+            chunk = chunk.without_truth()
+            if tracker is not None:
+                tracker.add(chunk)
+            estimate = estimator.process(chunk)
+            scores.add(estimate)
+            writer.write(estimate)
+        if not scores.valid:
+            raise ValueError(
+                f"{job.source}: no valid estimate in {scores.samples} samples (too short for"
+                " the observer's start-up, or never moving at the friction map's feed)"
+            )
+    warnings = []
+    if tracker is not None and made is not None:
         try:
-            speed = feed_motion(trace).feed_speed
+            speed = tracker.result().feed_speed
         except ValueError:
             speed = math.nan
         if math.isfinite(speed) and abs(speed / made - 1.0) > FEED_TOLERANCE:
@@ -113,21 +140,12 @@ def run_estimate(job: EstimateJob) -> EstimateSummary:
                 f"{job.source}: the table moves at {speed * 1e3:.3g} mm/s, the friction"
                 f" map was made at {made * 1e3:.3g} mm/s (friction changes with speed)"
             )
-    estimate = estimate_force(trace, job.stage, job.friction, job.settings)
-    if not estimate.valid.any():
-        raise ValueError(
-            f"{job.source}: no valid estimate in {len(estimate)} samples (too short for the"
-            " observer's start-up, or never moving at the friction map's feed)"
-        )
-    meta = {"source": str(job.source), **job.provenance}
-    write_estimate(estimate, job.output, meta)
-    scores = score(estimate)
+    score = scores.result()
     return EstimateSummary(
-        source=str(job.source), output=str(job.output), samples=len(estimate),
-        valid=int(np.count_nonzero(estimate.valid)), force_mean=scores.force_mean,
-        force_peak=scores.force_peak, error_std=scores.error_std,
-        has_reference=estimate.force_measured is not None,
-        delay=estimate.delay, warnings=tuple(warnings),
+        source=str(job.source), output=str(job.output), samples=scores.samples,
+        valid=scores.valid, force_mean=score.force_mean, force_peak=score.force_peak,
+        error_std=score.error_std, has_reference=bool(scores.has_reference),
+        delay=estimator.delay, warnings=tuple(warnings),
     )
 
 

@@ -16,7 +16,7 @@ Metadata, JSON under :data:`METADATA_KEY`, format :data:`FORMAT_VERSION`::
                     "feed_speeds": [m/s per run],
                     "motions": [{"feed_speed": m/s, "ranges": {"+x": [m, m], "-x": ...}}],
                     "inputs", "stage", "stage_fingerprint", "sample_period",
-                    "filled_bins", "version"}}
+                    "filled_bins", "version", "resample": [per run]}}
 
 (the fields of :class:`~cutforce.friction.provenance.FrictionProvenance`). Format 1, written
 by cutforce 0.1.0 before the provenance was typed, is read as well: its ``method`` and

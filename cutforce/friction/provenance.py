@@ -81,6 +81,9 @@ class FrictionProvenance:
         Interior bins without data in some kept run, filled by interpolation.
     version : str
         cutforce version that made the map ("" if not recorded).
+    resample : tuple of str
+        Per run, how the reader brought channels of different sample periods onto one
+        (``"hold"``, ``"linear"``; ``""`` where it did not; empty when not recorded).
     """
 
     method: str
@@ -100,6 +103,7 @@ class FrictionProvenance:
     sample_period: float | None = None
     filled_bins: int = 0
     version: str = ""
+    resample: tuple[str, ...] = ()
 
     def feed_speed(self, discarded: int = 0) -> float | None:
         """Mean feed speed [m/s] of the kept runs (all runs if none is kept), None if unknown.

@@ -11,7 +11,7 @@ from __future__ import annotations
 from typing import Any
 
 from cutforce.methods import METHODS, get_method
-from cutforce.observers.base import ForceEstimate, ForceObserver, shift_signal
+from cutforce.observers.base import ForceEstimate, ForceObserver, ObserverOutput, shift_signal
 from cutforce.observers.dob import DOBObserver
 from cutforce.observers.kalman import KalmanObserver
 from cutforce.observers.lag import Alignment, CurrentModel, alignment, current_response_model
@@ -57,6 +57,7 @@ __all__ = [
     "ForceObserver",
     "KalmanObserver",
     "MEDOBObserver",
+    "ObserverOutput",
     "ThrustObserver",
     "alignment",
     "current_response_model",

@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, ClassVar
+from typing import TYPE_CHECKING, ClassVar, NamedTuple
 
 import numpy as np
 import scipy.signal
@@ -106,6 +106,26 @@ class ForceEstimate:
     def delay_samples(self) -> int:
         """``delay`` in samples."""
         return round(self.delay / self.sample_period)
+
+
+class ObserverOutput(NamedTuple):
+    """One chunk through an observer (:meth:`ForceObserver.process_detailed`).
+
+    Parameters
+    ----------
+    force : ndarray, shape (n,)
+        Estimated force [N].
+    status : ndarray of uint8, shape (n,)
+        Per-sample reason code (0 valid, see :class:`ForceEstimate`).
+    position, velocity : ndarray or None, shape (n,)
+        Aligned table position [m] and smoothed table velocity [m/s] per output (None
+        unless asked for).
+    """
+
+    force: np.ndarray
+    status: np.ndarray
+    position: np.ndarray | None
+    velocity: np.ndarray | None
 
 
 def shift_signal(x: np.ndarray, samples: int) -> np.ndarray:
@@ -422,6 +442,32 @@ class ForceObserver:
         """
         return self._run(current, motor_angle, table_position)[0]
 
+    def process_detailed(
+        self,
+        current: np.ndarray,
+        motor_angle: np.ndarray,
+        table_position: np.ndarray,
+        *,
+        motion: bool = False,
+    ) -> ObserverOutput:
+        """Like :meth:`process`, with each sample's status and, on request, its motion.
+
+        Parameters
+        ----------
+        current, motor_angle, table_position : ndarray, shape (n,)
+            As for :meth:`process`.
+        motion : bool
+            Also return the aligned table position and the smoothed table velocity the
+            observer used for each output (friction identification bins exactly what the
+            observer looks up).
+
+        Returns
+        -------
+        ObserverOutput
+        """
+        force, status, pos, vel = self._run(current, motor_angle, table_position, aux=motion)
+        return ObserverOutput(force, status, pos if motion else None, vel if motion else None)
+
     def estimate(self, trace: Trace) -> ForceEstimate:
         """Batch estimate of a whole trace: :meth:`reset` and one :meth:`process` call.
 
@@ -438,20 +484,6 @@ class ForceObserver:
         self.reset()
         force, status, _, _ = self._run(trace.current, trace.motor_angle, trace.table_position)
         return self._package(trace, force, status)
-
-    def _estimate_with_motion(
-        self, trace: Trace
-    ) -> tuple[ForceEstimate, np.ndarray, np.ndarray]:
-        """Batch estimate plus the aligned table position and smoothed velocity per output.
-
-        Used by friction identification so that it bins exactly what the observer looks up.
-        """
-        self._check_period(trace)
-        self.reset()
-        force, status, pos, vel = self._run(
-            trace.current, trace.motor_angle, trace.table_position, aux=True
-        )
-        return self._package(trace, force, status), pos, vel
 
     def _check_period(self, trace: Trace) -> None:
         if not math.isclose(trace.sample_period, self.sample_period, rel_tol=1e-9):
