@@ -29,6 +29,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "MACHINE_HELP",
+    "RESAMPLE_HELP",
     "TRACE_SUFFIXES",
     "TraceProgress",
     "check_trace_suffix",
@@ -41,6 +42,7 @@ __all__ = [
     "method_option",
     "numbers_option",
     "parse_numbers",
+    "resample_option",
     "stage_option",
     "stderr",
     "warn",
@@ -68,6 +70,24 @@ def method_option(help: str) -> Any:
     """Return the ``--method NAME`` option: a registered method, default ``medob``."""
     return click.option("--method", type=click.Choice(tuple(METHODS)), default="medob",
                         show_default=True, help=help)
+
+
+RESAMPLE_HELP = (
+    "Bring mapped channels of different sample periods onto the finest one: hold (last"
+    " sample) or linear (interpolated); recorded in the output's provenance. Without it"
+    " such a mapping is refused."
+)
+"""Help of ``--resample`` on the commands that read traces."""
+
+
+def resample_option(help: str = RESAMPLE_HELP) -> Any:
+    """Return the ``--resample hold|linear`` option (default: none), passed as ``resample``.
+
+    The choices are :data:`cutforce.io.RESAMPLE_METHODS`, written out so that ``--help``
+    loads no numerics.
+    """
+    return click.option("--resample", type=click.Choice(("hold", "linear")), default=None,
+                        help=help)
 
 
 def stderr() -> Console:

@@ -3,11 +3,13 @@
 Usage::
 
     cutforce estimate TRACE... --machine M.toml --stage STAGE.toml [--friction F.parquet]
-        [--method medob|dob|thrust|kalman] [--no-lag-compensation]
+        [--method medob|dob|thrust|kalman] [--no-lag-compensation] [--resample hold|linear]
         [--scheduler ADDRESS | --serial] [--format parquet|csv] -o OUT
 
-Traces are read with the machine file's ``[signals]`` mapping; the library behind the
-command is :mod:`cutforce.estimation` (the output layout in
+Traces are read with the machine file's ``[signals]`` mapping and streamed: chunks of the
+input through the estimator into the output file, so memory does not grow with the input;
+the library behind the command is :mod:`cutforce.estimation` (:func:`run_estimate
+<cutforce.estimation.jobs.run_estimate>`; the output layout in
 :mod:`cutforce.estimation.estimates`), batches run through :mod:`cutforce.batch`. One
 ``error: ...`` line per failed input on stderr, naming the file and the column or row.
 Nothing is half-written: every file is written to a temporary file and renamed.
@@ -38,6 +40,7 @@ from cutforce.cli.common import (
     fmt,
     machine_option,
     method_option,
+    resample_option,
     stage_option,
     stderr,
     warn,
@@ -91,6 +94,7 @@ def estimate_table(summaries: Sequence[EstimateSummary], caption: str = "") -> T
 @click.option("--no-lag-compensation", "no_lag", is_flag=True,
               help="Use the signals as logged (no current-response filter, no dead-time"
               " alignment).")
+@resample_option()
 @click.option("--scheduler", metavar="ADDRESS",
               help="Run the inputs on this dask scheduler (tcp://host:8786); its workers must"
               " see the same files.")
@@ -106,6 +110,7 @@ def estimate(
     friction_path: Path | None,
     method: str,
     no_lag: bool,
+    resample: str | None,
     scheduler: str | None,
     serial: bool,
     fmt: str,
@@ -155,7 +160,7 @@ def estimate(
         where = (lambda p: p.absolute()) if scheduler else (lambda p: p)
         jobs = [
             estimation.EstimateJob(where(src), where(dst), machine, stage, settings, fmap,
-                                   provenance)
+                                   provenance, resample)
             for src, dst in zip(traces, outputs, strict=True)
         ]
         with TraceProgress(err, f"estimating ({method})") as progress:

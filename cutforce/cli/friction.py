@@ -3,9 +3,10 @@
 Usage::
 
     cutforce friction IDLE... --machine M.toml --stage STAGE.toml [--discard 2]
-        [--method medob] [--no-lag-compensation] -o FRICTION.parquet
+        [--method medob] [--no-lag-compensation] [--resample hold|linear] -o FRICTION.parquet
 
-The runs are read with the machine file's ``[signals]`` mapping; the library behind it is
+The runs are read with the machine file's ``[signals]`` mapping, each as a stream (read again
+for each pass, so memory does not grow with a run); the library behind it is
 :func:`cutforce.estimation.build_friction_map`. The map is written atomically.
 """
 
@@ -27,6 +28,7 @@ from cutforce.cli.common import (
     fmt,
     machine_option,
     method_option,
+    resample_option,
     stage_option,
     stderr,
 )
@@ -76,9 +78,9 @@ def repeatability_table(fmap: FrictionMap, title: str = "") -> Table:
             f"method {fmap.method}, lag compensation {'on' if lag else 'off'}, first"
             f" {len(fmap.discarded)} run(s) discarded (warm-up); "
             f"+x {_mm(fmap.coverage(1))} mm, −x {_mm(fmap.coverage(-1))} mm, "
-            f"bins {fmap.bin_width * 1e6:.4g} µm. Feed: 99th percentile of the smoothed"
-            " table speed; deviation: RMS over bins of (run − mean of"
-            f" the kept runs); kept runs {fmt(mean_kept, '.3g')} N"
+            f"bins {fmap.bin_width * 1e6:.4g} µm. Feed: median of the smoothed table speed"
+            " above half its 99th percentile (0.05 % histogram bins); deviation: RMS over"
+            f" bins of (run − mean of the kept runs); kept runs {fmt(mean_kept, '.3g')} N"
             " on average (paper: 3.9–4.3 N)"
         ),
     )
@@ -108,6 +110,7 @@ def repeatability_table(fmap: FrictionMap, title: str = "") -> Table:
 @method_option("Observer the map is made for; estimate with the same.")
 @click.option("--no-lag-compensation", "no_lag", is_flag=True,
               help="Make the map for estimates without phase-lag compensation.")
+@resample_option()
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path),
               callback=_parquet_suffix, help="Friction map to write (.parquet).")
 def friction(
@@ -117,6 +120,7 @@ def friction(
     discard: int,
     method: str,
     no_lag: bool,
+    resample: str | None,
     output: Path,
 ) -> None:
     """Build the friction map from IDLE runs of the cutting trajectory (no cutting).
@@ -125,7 +129,7 @@ def friction(
     up). They must repeat one trajectory: the same directions, overlapping positions and
     feed speeds within 20 %. Prints each run's deviation from the mean (repeatability).
     """
-    from cutforce.estimation import EstimatorSettings, build_friction_map, read_trace
+    from cutforce.estimation import EstimatorSettings, TraceFile, build_friction_map
     from cutforce.friction import save_friction
     from cutforce.identification.stage_file import load_stage
     from cutforce.machine import load_machine
@@ -135,13 +139,10 @@ def friction(
         stage = load_stage(stage_path, machine)
         if not output.parent.is_dir():
             raise FileNotFoundError(f"{output}: directory {str(output.parent)!r} does not exist")
-        with TraceProgress(stderr(), "friction: reading idle runs") as progress:
-            traces = []
-            for k, path in enumerate(idle, start=1):
-                traces.append(read_trace(path, machine, reference=False))
-                progress(k / len(idle))
+        runs = [TraceFile(path, machine, reference=False, resample=resample) for path in idle]
         settings = EstimatorSettings.for_machine(machine, method, not no_lag)
-        fmap = build_friction_map(traces, stage, settings, discard=discard,
-                                  stage_label=str(stage_path))
+        with TraceProgress(stderr(), "friction: reading idle runs") as progress:
+            fmap = build_friction_map(runs, stage, settings, discard=discard,
+                                      stage_label=str(stage_path), progress=progress)
         path = save_friction(fmap, output)
         Console().print(repeatability_table(fmap, f"friction map {path}"))

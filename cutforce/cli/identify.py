@@ -14,7 +14,7 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from cutforce.cli.common import fail_on_error, stderr
+from cutforce.cli.common import fail_on_error, resample_option, stderr
 from cutforce.estimation import read_trace
 from cutforce.identification import DEFAULT_COHERENCE_THRESHOLD, FitResult, save_stage
 from cutforce.identification import identify as run_identification
@@ -125,6 +125,7 @@ def summary_tables(result: FitResult, title: str = "") -> list[Table]:
 @click.option("--coherence", "coherence_threshold", type=click.FloatRange(0.0, 1.0,
               min_open=True, max_open=True), default=DEFAULT_COHERENCE_THRESHOLD,
               show_default=True, help="Minimum coherence of the usable band.")
+@resample_option()
 def identify(
     sweep: Path,
     machine_path: Path,
@@ -133,6 +134,7 @@ def identify(
     model: str,
     n_masses: int | None,
     coherence_threshold: float,
+    resample: str | None,
 ) -> None:
     """Identify the stage from a swept-sine SWEEP trace.
 
@@ -147,7 +149,7 @@ def identify(
             raise ValueError(f"--masses {n_masses} needs --model chain")
         machine = load_machine(machine_path)
         # a sweep needs no reference force: a mapped dynamometer column may be absent
-        trace = read_trace(sweep, machine, reference=False)
+        trace = read_trace(sweep, machine, reference=False, resample=resample)
         result = run_identification(
             trace, machine, model=model, n_masses=n_masses,
             coherence_threshold=coherence_threshold,

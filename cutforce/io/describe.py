@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from cutforce.io.assemble import TraceStream
 from cutforce.io.errors import TraceFormatError, format_duration
 from cutforce.io.formats import open_source
 from cutforce.io.formats.base import ChannelInfo, Source
@@ -47,6 +48,7 @@ __all__ = [
     "FileDescription",
     "describe_file",
     "force_bandwidth",
+    "mapping_notes",
     "required_sample_period",
     "signal_kind",
     "tooth_pass_frequency",
@@ -314,7 +316,7 @@ def describe_file(
     read, notes = None, ()
     if mapping is not None:
         read = read_file(path, mapping, allow_gaps=True, resample=resample)
-        notes = _notes(read, {c.name: c for c in channels})
+        notes = mapping_notes(read)
     return FileDescription(
         path=str(path), format=source.format, meta=dict(source.meta), channels=tuple(channels),
         time=time_note, warnings=tuple(source.warnings), read=read, notes=notes,
@@ -427,18 +429,34 @@ def _feed(checker: TimeChecker, pending: list, time: np.ndarray | None, where: A
         pending.clear()
 
 
-def _notes(read: ReadResult, channels: dict[str, ChannelDescription]) -> tuple[str, ...]:
+def mapping_notes(read: ReadResult | TraceStream) -> tuple[str, ...]:
+    """Return what to know about a mapped trace.
+
+    A current that is an actual value, the force bandwidth of its sample period, resampling.
+
+    Parameters
+    ----------
+    read : ReadResult or TraceStream
+        A batch read, or a stream after its last chunk (its ``columns``, ``channels``,
+        ``time_base`` and ``provenance``).
+
+    Returns
+    -------
+    tuple of str
+    """
     notes = []
     column = read.columns.get("current")
-    described = channels.get(column or "")
-    if described is not None and described.kind == "actual":
+    info = read.channels.get("current")
+    kind, evidence = signal_kind(info) if info is not None else (None, "")
+    if kind == "actual":
         notes.append(
-            f"current is mapped to {column!r}, an actual value ({described.kind_evidence}): "
+            f"current is mapped to {column!r}, an actual value ({evidence}): "
             "cutforce models the current command; the actual current lags it by the current "
             "loop (map the setpoint if the trace has it)"
         )
-    elif described is not None and described.kind == "command":
-        notes.append(f"current {column!r} is a command ({described.kind_evidence})")
+    elif kind == "command":
+        notes.append(f"current {column!r} is a command ({evidence})")
+    assert read.time_base is not None
     period = read.time_base.sample_period
     if period and math.isfinite(period):
         band = force_bandwidth(period)
