@@ -39,8 +39,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bench_readers import MACHINE as SIGNALS  # noqa: E402  (the same export and mapping)
-from bench_readers import generate  # noqa: E402
+from bench_readers import MACHINE as SIGNALS
+from bench_readers import generate
 
 IDLE_SECONDS = 8.0
 IDLE_RUNS = 5
@@ -107,7 +107,7 @@ def baseline(cut: Path, output: Path) -> int:
 def in_process(mode: str, files: dict[str, Path], cut: Path, output: Path) -> dict:
     """Time the work alone (imports and the numba kernel loaded first)."""
     if mode == "baseline":
-        import pyarrow.csv  # noqa: F401
+        import pyarrow.csv
         import pyarrow.parquet  # noqa: F401
 
         t0 = time.perf_counter()

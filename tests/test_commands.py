@@ -119,10 +119,11 @@ def chain(tmp_path_factory: pytest.TempPathFactory) -> SimpleNamespace:
                     "-o", root / "stage.toml")
     assert result.exit_code == 0, result.output + result.stderr
 
-    idle = []
+    idle, idle_traces = [], []
     for k in range(1, 6):
         run = simulate(cfg, "idle", spindle_speed=SPEED, run=k, seed=100 + k, duration=FULL)
         idle.append(write_export(root / f"idle{k}.csv", export_columns(run)))
+        idle_traces.append(run)
     cuts = [simulate(cfg, "cut", spindle_speed=SPEED, run=6 + k, seed=106 + k, duration=FULL)
             for k in range(2)]
     cut_files = [write_export(root / f"cut{k + 1}.csv", export_columns(c))
@@ -132,7 +133,8 @@ def chain(tmp_path_factory: pytest.TempPathFactory) -> SimpleNamespace:
     assert friction.exit_code == 0, friction.output + friction.stderr
     return SimpleNamespace(
         root=root, cfg=cfg, machine=machine, no_reference=no_reference, other=other,
-        stage=root / "stage.toml", idle=idle, friction=root / "friction.parquet",
+        stage=root / "stage.toml", idle=idle, idle_traces=idle_traces,
+        friction=root / "friction.parquet",
         friction_result=friction, cuts=cuts, cut_files=cut_files,
     )
 

@@ -173,3 +173,41 @@ def test_empty_and_single_sample_files(tmp_path: Path) -> None:
     with pytest.raises(TraceFormatError, match=r"one\.parquet: 1 sample\(s\)"):
         read_file(one)
     assert read_file(one, SignalMapping(sample_period=1e-3)).time_base.sample_period == 1e-3
+
+
+# --------------------------------------------------------------------------------------------
+# Reading ahead in a thread
+
+
+def test_read_ahead_keeps_order_and_raises_where_the_stream_failed():
+    import threading
+
+    from cutforce.io.prefetch import read_ahead
+
+    assert list(read_ahead(range(50), depth=3)) == list(range(50))
+
+    def failing():
+        yield from range(5)
+        raise BadValueError("bad.csv: NaN in column 'x' at row 7")
+
+    seen = []
+    with pytest.raises(BadValueError, match="row 7"):
+        for item in read_ahead(failing()):
+            seen.append(item)
+    assert seen == list(range(5))
+    produced = []
+
+    def endless():
+        k = 0
+        while True:
+            produced.append(k)
+            yield k
+            k += 1
+
+    stream = read_ahead(endless(), depth=2)
+    assert next(stream) == 0
+    stream.close()  # the caller stops early: the thread ends
+    assert not any(t.name == "cutforce-read-ahead" for t in threading.enumerate())
+    assert len(produced) <= 5
+    with pytest.raises(ValueError, match="depth must be >= 1"):
+        next(read_ahead([], depth=0))

@@ -234,7 +234,7 @@ def describe_tables(description: FileDescription) -> tuple[Table, Table]:
             format_duration(c.sample_period) if c.sample_period else "-",
             str(c.samples), _number(c.minimum), _number(c.maximum),
             f"{c.gaps} ({c.missing})" if c.sample_period else "-",
-            f"{band.usable:.4g} / {band.nyquist:.4g}" if band else "-",
+            f"{band.usable:.6g} / {band.nyquist:.6g}" if band else "-",
             escape(kind if c.error is None else f"{kind}; not read: {c.error}"),
         )
     speed, flutes = _EXAMPLE_TOOTH_PASS

@@ -137,7 +137,9 @@ class EstimateWriter:
                 fields, metadata={ESTIMATE_METADATA_KEY: json.dumps(provenance).encode()}
             )
             self._sink = pa.OSFile(str(self._target.tmp), "wb")
-            self._writer = pq.ParquetWriter(self._sink, self._schema)
+            # float columns of a force hardly repeat: no dictionary (0.75 -> 0.48 s for 4.8 M
+            # rows, and smaller)
+            self._writer = pq.ParquetWriter(self._sink, self._schema, use_dictionary=False)
         else:
             self._schema = pa.schema(fields)
             self._sink = pa.OSFile(str(self._target.tmp), "wb")

@@ -21,6 +21,8 @@ from cutforce.estimation.motion import FEED_TOLERANCE, FeedTracker
 from cutforce.evaluation.streaming import StreamingScore
 from cutforce.friction.map import FrictionMap
 from cutforce.io import open_trace
+from cutforce.io.prefetch import read_ahead
+from cutforce.io.readers import DEFAULT_CHUNK_SIZE
 from cutforce.machine import Machine
 from cutforce.stage import StageParameters
 
@@ -49,6 +51,8 @@ class EstimateJob:
     resample : {"hold", "linear"}, optional
         Bring mapped channels of different sample periods onto the finest one (recorded
         in the Parquet metadata); None refuses them.
+    chunk_size : int
+        About how many samples are read, estimated and written at a time.
     """
 
     source: Path
@@ -59,6 +63,7 @@ class EstimateJob:
     friction: FrictionMap | None = None
     provenance: dict[str, Any] = field(default_factory=dict)
     resample: str | None = None
+    chunk_size: int = DEFAULT_CHUNK_SIZE
 
 
 @dataclass(frozen=True)
@@ -112,10 +117,11 @@ def run_estimate(job: EstimateJob) -> EstimateSummary:
     tracker = FeedTracker() if made is not None else None
     estimator = StreamingEstimator(job.stage, job.friction, job.settings)
     scores = StreamingScore()
-    stream = open_trace(job.source, job.machine.signals, resample=job.resample)
+    stream = open_trace(job.source, job.machine.signals, resample=job.resample,
+                        chunk_size=job.chunk_size)
     meta: dict[str, Any] = {"source": str(job.source), **job.provenance}
     with EstimateWriter(job.output, meta) as writer:
-        for chunk in stream:
+        for chunk in read_ahead(stream):  # the next chunk is parsed while this one works
             if not writer.rows and "resample" in chunk.meta.extra:
                 writer.meta["resample"] = chunk.meta.extra["resample"]
             chunk = chunk.without_truth()

@@ -87,7 +87,7 @@ class SpeedHistogram:
     def add(self, speed: np.ndarray) -> np.ndarray:
         """Count the speeds [m/s]; return their bins."""
         index = self.bins(speed)
-        self.counts += np.bincount(index, minlength=N_SPEED_BINS)
+        np.add.at(self.counts, index, 1)  # touches only the bins present (small chunks)
         return index
 
     @property
@@ -169,7 +169,7 @@ class FeedTracker:
         index = self.histogram.add(np.abs(v))
         for row, sel in ((0, v > 0), (1, v < 0)):
             idx, pos = index[sel], x[sel]
-            self._counts[row] += np.bincount(idx, minlength=N_SPEED_BINS)
+            np.add.at(self._counts[row], idx, 1)
             np.minimum.at(self._low[row], idx, pos)
             np.maximum.at(self._high[row], idx, pos)
 

@@ -91,7 +91,7 @@ class _Stretch:
         matched, self.zi = scipy.signal.sosfilt(s.lpf_sos, reference, zi=self.zi)
         self.held.append(force - matched)
         self.length += force.size
-        if self.length - self.done >= BLOCK_SAMPLES + s.overlap:
+        if self.length - self.done >= s.block + s.overlap:
             self._filter(final=False)
 
     def _filter(self, final: bool) -> None:
@@ -122,13 +122,22 @@ class StreamingScore:
     :meth:`result` gives the :class:`~cutforce.evaluation.metrics.Score` of all of them
     (see the module docstring).
 
+    Parameters
+    ----------
+    block : int
+        Samples the comparison filter finishes per block (besides the overlaps); memory
+        holds about ``block`` + 2 overlaps + a chunk of samples.
+
     Attributes
     ----------
     samples, valid : int
         Samples added, and how many are valid.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, block: int = BLOCK_SAMPLES) -> None:
+        if block < 1:
+            raise ValueError(f"block must be >= 1, got {block}")
+        self.block = int(block)
         self.samples = 0
         self.valid = 0
         self._sum = 0.0
