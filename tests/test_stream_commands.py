@@ -11,12 +11,12 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+import test_commands
 from exports import ScopeChannel, write_scope_export
 from test_commands import (
     COUNT,
     MACHINE,
     assert_one_error,
-    chain,  # noqa: F401  (the module-scoped fixture)
     estimate_args,
     export_columns,
     invoke,
@@ -29,6 +29,8 @@ from cutforce.friction import load_friction
 from cutforce.identification.stage_file import load_stage
 from cutforce.machine import load_machine
 from cutforce.trace import Trace
+
+chain = test_commands.chain  # the module-scoped fixture: machine files, stage, friction map
 
 # -- estimate: streamed = batch -----------------------------------------------------------------
 
@@ -102,11 +104,11 @@ def test_a_bad_row_after_many_chunks_leaves_no_output(chain, tmp_path, suffix):
 # -- a Scope export with the force at a slower rate ------------------------------------------
 
 
-SCOPE_SIGNALS = """[signals]
-current = { column = "iq_cmd", scale = 1e-3 }
-motor_angle = { column = "enc", scale = %r }
-table_position = { column = "lin", scale = 1e-9 }
-""" % COUNT
+SCOPE_SIGNALS = f"""[signals]
+current = {{ column = "iq_cmd", scale = 1e-3 }}
+motor_angle = {{ column = "enc", scale = {COUNT!r} }}
+table_position = {{ column = "lin", scale = 1e-9 }}
+"""
 
 
 def scope_export(path: Path, trace: Trace, *, slow: str, every: int) -> Path:

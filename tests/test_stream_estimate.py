@@ -127,8 +127,8 @@ def test_chunks_of_another_period_or_reference_are_refused(bench):
     estimator.process(bench.cut.slice(0, 100))
     other = dataclasses.replace(bench.cut.slice(100, 200),
                                 meta=dataclasses.replace(bench.cut.meta, sample_period=1e-4))
-    with pytest.raises(ValueError, match="chunk sample_period 0.0001 s differs from the"
-                                         " stream's 5e-05 s"):
+    with pytest.raises(ValueError, match=r"chunk sample_period 0\.0001 s differs from the"
+                                         r" stream's 5e-05 s"):
         estimator.process(other)
     bare = dataclasses.replace(bench.cut.slice(100, 200), force_measured=None)
     with pytest.raises(ValueError, match="force_measured is in some chunks"):
@@ -198,7 +198,8 @@ def test_the_streamed_score_without_reference_or_valid_samples(bench):
     bare = dataclasses.replace(estimate, force_measured=None)
     got = streamed_score(bare, [777] * (len(bare) // 777 + 1)).result()
     want = score(bare)
-    assert math.isnan(got.error_std) and math.isnan(want.error_std)
+    assert math.isnan(got.error_std)
+    assert math.isnan(want.error_std)
     assert got.force_peak == want.force_peak
     none = dataclasses.replace(estimate, valid=np.zeros(len(estimate), dtype=bool))
     assert all(math.isnan(v) for v in streamed_score(none, [len(none)]).result())
@@ -279,7 +280,8 @@ def test_friction_map_passes_and_progress(bench):
 
     build_friction_map([counted(t) for t in bench.idle], bench.stage, progress=seen.append)
     assert len(opened) == 2 * len(bench.idle)  # feed known: a survey and a binning pass
-    assert seen == sorted(seen) and seen[-1] == 1.0
+    assert seen == sorted(seen)
+    assert seen[-1] == 1.0
     foreign = [dataclasses.replace(r, meta=dataclasses.replace(r.meta, feed_rate=None))
                for r in bench.idle]
     opened.clear()
@@ -318,7 +320,8 @@ def test_csv_estimates_are_plain_text_that_reads_back_exactly(tmp_path):
     path = write_estimate(estimate, tmp_path / "f.csv")  # type: ignore[arg-type]
     lines = path.read_text().splitlines()
     assert lines[0] == "time,force,force_measured,valid"  # no quotes
-    assert lines[1].endswith(",true") and lines[2].endswith(",false")
+    assert lines[1].endswith(",true")
+    assert lines[2].endswith(",false")
     assert "nan" in lines[5].split(",")
     back = load_estimate(path).columns
     np.testing.assert_array_equal(back["force"], values)
@@ -347,10 +350,15 @@ def test_csv_estimates_read_with_pandas(tmp_path):
 def test_a_failure_mid_stream_leaves_no_file(bench, tmp_path, suffix):
     estimate = estimate_force(bench.cut, bench.stage)
     (tmp_path / f"old{suffix}").write_text("an earlier output")
-    with pytest.raises(RuntimeError, match="stop"):  # noqa: PT012
-        with EstimateWriter(tmp_path / f"old{suffix}") as writer:
+    writer = EstimateWriter(tmp_path / f"old{suffix}")
+
+    def fail_mid_stream() -> None:
+        with writer:
             writer.write(estimate)
             raise RuntimeError("stop")
+
+    with pytest.raises(RuntimeError, match="stop"):
+        fail_mid_stream()
     assert sorted(os.listdir(tmp_path)) == [f"old{suffix}"]
     assert (tmp_path / f"old{suffix}").read_text() == "an earlier output"
     with pytest.raises(ValueError, match="no rows to write"), \

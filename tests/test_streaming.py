@@ -191,9 +191,13 @@ def test_read_ahead_keeps_order_and_raises_where_the_stream_failed():
         raise BadValueError("bad.csv: NaN in column 'x' at row 7")
 
     seen = []
-    with pytest.raises(BadValueError, match="row 7"):
+
+    def consume() -> None:
         for item in read_ahead(failing()):
             seen.append(item)
+
+    with pytest.raises(BadValueError, match="row 7"):
+        consume()
     assert seen == list(range(5))
     produced = []
 
