@@ -30,7 +30,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "identify": ("cutforce.cli.identify:identify",
                  "Identify the stage from a swept-sine SWEEP trace."),
     "inspect": ("cutforce.cli.inspect:inspect_command",
-                "Show the channels, sample period, duration and gaps of a trace FILE."),
+                "Show what a trace FILE holds: its channels, sample periods, ranges and gaps."),
     "report": ("cutforce.cli.report:report_command",
                "Write one self-contained HTML report (figures embedded) from your files."),
     "simulate": ("cutforce.cli.simulate:simulate",
