@@ -10,7 +10,9 @@ those the observer marks valid and where the smoothed table velocity (first-orde
 the direction. Positions are binned on one uniform grid (``position_start + i·bin_width``);
 a run's curve is the mean force per bin (bins with fewer than ``min_samples`` samples are
 empty). The map is the mean of the kept runs' curves over the bins every kept run covers;
-interior gaps are filled linearly.
+interior gaps are filled linearly. Each run is read as a stream, in two passes (three
+where its feed must be measured), so memory does not grow with a run; a trace in memory is
+a stream of one chunk and gives the same map.
 
 :func:`check_friction` refuses a map made for another method or lag setting,
 :func:`select_friction` picks the map made for an estimator among several.
