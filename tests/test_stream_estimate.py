@@ -334,6 +334,30 @@ def test_csv_estimates_are_plain_text_that_reads_back_exactly(tmp_path):
     np.testing.assert_array_equal(loaded["force"], values)
 
 
+def test_csv_rows_are_the_bytes_of_pyarrows_csv_writer_in_any_batching(tmp_path, monkeypatch):
+    import io
+
+    import pyarrow as pa
+
+    from cutforce.estimation import estimates
+
+    rng = np.random.default_rng(5)
+    n = 1000
+    columns = {"time": np.arange(n) * 5e-5, "force": rng.normal(0, 50, n) ** 3,
+               "force_measured": np.where(rng.random(n) < 0.1, np.nan, rng.normal(0, 1, n)),
+               "valid": rng.random(n) < 0.9}  # fmt: skip
+    estimate = SimpleNamespace(**columns, method="medob", delay=0.0, sample_period=5e-5,
+                               lpf_sos=np.zeros((1, 6)))
+    monkeypatch.setattr(estimates, "_CSV_BATCH_ROWS", 97)  # batches inside a chunk
+    path = write_estimate(estimate, tmp_path / "f.csv")  # type: ignore[arg-type]
+    expected = io.BytesIO()
+    pacsv.write_csv(pa.table(columns), expected,
+                    pacsv.WriteOptions(include_header=False, quoting_style="none"))
+    header, body = path.read_bytes().split(b"\n", 1)
+    assert header == b"time,force,force_measured,valid"
+    assert body == expected.getvalue()
+
+
 def test_csv_estimates_read_with_pandas(tmp_path):
     pandas = pytest.importorskip("pandas")
     values = np.array([0.1, 1e-5, np.nan, 0.30000000000000004])
