@@ -20,7 +20,8 @@ is shared, so each ratio is the median of the rounds' ratios to that round's bas
 Each is measured twice: as a subprocess (wall time of the command, start-up and imports
 included; peak resident memory of the child from ``getrusage``) and in-process (the work
 alone, after the imports and the numba kernel are loaded: ``run_estimate`` of the command's
-job, or the two pyarrow calls). ``--hour`` adds a one-hour log (72 M rows, about 3.2 GB on
+job, or the two pyarrow calls); and, to tell start-up from work, both commands on a 0.5 s
+file. ``--hour`` adds a one-hour log (72 M rows, about 3.2 GB on
 disk): ``cutforce estimate`` to Parquet once, time and peak memory (target <= 1 GB). Prints
 numbers; no assertions.
 """
@@ -173,7 +174,20 @@ def measure(mode: str, files: dict[str, Path], cut: Path, tmp: Path) -> dict:
             "in_mb": inner["peak_mb"], "rows": inner["rows"]}
 
 
+def startup(files: dict[str, Path], tmp: Path, repeats: int) -> None:
+    """Wall time of each command on a 0.5 s file: start-up and imports, little work."""
+    tiny = tmp / "tiny.csv"
+    generate(tiny, 0.5)
+    times: dict[str, list[float]] = {"baseline": [], "estimate .parquet": []}
+    for _ in range(repeats):
+        for mode in times:
+            times[mode].append(subprocess_run(mode, files, tiny, tmp / "tiny.parquet")["seconds"])
+    print("start-up (a 0.5 s file, 10 000 rows, as a subprocess): "
+          + ", ".join(f"{m} {statistics.median(t):.2f} s" for m, t in times.items()))
+
+
 def report(files: dict[str, Path], cut: Path, tmp: Path, repeats: int) -> None:
+    startup(files, tmp, repeats)
     modes = ["baseline", "estimate .parquet", "estimate .csv"]
     rounds = [{m: measure(m, files, cut, tmp) for m in modes} for _ in range(repeats)]
     size = cut.stat().st_size / 1e6

@@ -28,7 +28,7 @@ from cutforce.cli.common import fail_on_error, resample_option
 from cutforce.trace import UNITS
 
 if TYPE_CHECKING:
-    from cutforce.io import FileDescription
+    from cutforce.io import FileDescription, SignalMapping
     from cutforce.io.timebase import TimeBase
 
 __all__ = [
@@ -80,12 +80,12 @@ class MappedSummary:
         return self.end - self.start if self.samples else 0.0
 
 
-def _summarise(path: Path, mapping: object, resample: str | None) -> MappedSummary:
+def _summarise(path: Path, mapping: SignalMapping, resample: str | None) -> MappedSummary:
     """Read the mapped trace as a stream, keeping only each channel's range."""
     from cutforce.io import open_trace
     from cutforce.io.describe import mapping_notes
 
-    stream = open_trace(path, mapping, allow_gaps=True, resample=resample)  # type: ignore[arg-type]
+    stream = open_trace(path, mapping, allow_gaps=True, resample=resample)
     summary = MappedSummary(str(path), stream.format, dict(stream.columns), dict(stream.units))
     for chunk in stream:
         if not len(chunk):
