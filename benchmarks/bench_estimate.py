@@ -17,8 +17,9 @@ is shared, so each ratio is the median of the rounds' ratios to that round's bas
 * ``estimate .parquet`` / ``estimate .csv``: ``cutforce estimate`` with MEDOB, lag
   compensation and the friction map, writing Parquet or CSV.
 
-Each is measured twice: as a subprocess (wall time of the command, start-up and imports
-included; peak resident memory of the child from ``getrusage``) and in-process (the work
+Each is measured twice, wall time and CPU time (user + system, all threads: on a shared
+machine the CPU time moves less with the load): as a subprocess (the command, start-up and
+imports included; peak resident memory of the child from ``getrusage``) and in-process (the work
 alone, after the imports and the numba kernel are loaded: ``run_estimate`` of the command's
 job, or the two pyarrow calls); and, to tell start-up from work, both commands on a 0.5 s
 file. ``--hour`` adds a one-hour log (72 M rows, about 3.2 GB on
@@ -111,9 +112,10 @@ def in_process(mode: str, files: dict[str, Path], cut: Path, output: Path) -> di
         import pyarrow.csv
         import pyarrow.parquet  # noqa: F401
 
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), _cpu(resource.RUSAGE_SELF)
         rows = baseline(cut, output)
-        return {"seconds": time.perf_counter() - t0, "rows": rows}
+        return {"seconds": time.perf_counter() - t0, "cpu": _cpu(resource.RUSAGE_SELF) - c0,
+                "rows": rows}
     from cutforce import estimation
     from cutforce.friction import load_friction
     from cutforce.identification.stage_file import load_stage
@@ -131,9 +133,16 @@ def in_process(mode: str, files: dict[str, Path], cut: Path, output: Path) -> di
                                       getattr(job, f) for f in ("machine", "stage", "settings",
                                                                 "friction")])  # fmt: skip
     estimation.run_estimate(warm)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), _cpu(resource.RUSAGE_SELF)
     summary = estimation.run_estimate(job)
-    return {"seconds": time.perf_counter() - t0, "rows": summary.samples}
+    return {"seconds": time.perf_counter() - t0, "cpu": _cpu(resource.RUSAGE_SELF) - c0,
+            "rows": summary.samples}
+
+
+def _cpu(who: int) -> float:
+    """User + system CPU seconds of this process (all threads) or of its children."""
+    usage = resource.getrusage(who)
+    return usage.ru_utime + usage.ru_stime
 
 
 def subprocess_run(mode: str, files: dict[str, Path], cut: Path, output: Path) -> dict:
@@ -147,8 +156,9 @@ def subprocess_run(mode: str, files: dict[str, Path], cut: Path, output: Path) -
         "t0 = time.perf_counter()\n"
         "subprocess.run(sys.argv[1:], check=True, capture_output=True)\n"
         "wall = time.perf_counter() - t0\n"
-        "peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024\n"
-        "print(json.dumps({'seconds': wall, 'peak_mb': peak}))\n"
+        "usage = resource.getrusage(resource.RUSAGE_CHILDREN)\n"
+        "print(json.dumps({'seconds': wall, 'peak_mb': usage.ru_maxrss / 1024,\n"
+        "                  'cpu': usage.ru_utime + usage.ru_stime}))\n"
     )
     out = subprocess.run([sys.executable, "-c", launcher, *command], check=True,
                          capture_output=True, text=True)  # fmt: skip
@@ -170,8 +180,9 @@ def measure(mode: str, files: dict[str, Path], cut: Path, tmp: Path) -> dict:
         {k: str(v) for k, v in files.items()}), str(cut), str(output)], check=True,
         capture_output=True, text=True)  # fmt: skip
     inner = json.loads(out.stdout.strip().splitlines()[-1])
-    return {"sub_s": sub["seconds"], "sub_mb": sub["peak_mb"], "in_s": inner["seconds"],
-            "in_mb": inner["peak_mb"], "rows": inner["rows"]}
+    return {"sub_s": sub["seconds"], "sub_mb": sub["peak_mb"], "sub_cpu": sub["cpu"],
+            "in_s": inner["seconds"], "in_mb": inner["peak_mb"], "in_cpu": inner["cpu"],
+            "rows": inner["rows"]}
 
 
 def startup(files: dict[str, Path], tmp: Path, repeats: int) -> None:
@@ -193,17 +204,22 @@ def report(files: dict[str, Path], cut: Path, tmp: Path, repeats: int) -> None:
     size = cut.stat().st_size / 1e6
     print(f"{cut.name}: {size:.0f} MB, {rounds[0]['baseline']['rows']:,} rows,"
           f" median of {repeats} rounds")
-    print(f"  {'':18s} {'subprocess':>10s} {'ratio':>6s} {'peak':>8s}   "
-          f"{'in-process':>10s} {'ratio':>6s} {'peak':>8s}")
+    print(f"  {'':18s} {'subprocess: wall':>16s} {'ratio':>6s} {'cpu':>7s} {'ratio':>6s}"
+          f" {'peak':>8s}   {'in-process: wall':>16s} {'ratio':>6s} {'cpu':>7s} {'ratio':>6s}")
     for mode in modes:
         cells = []
-        for key, mem in (("sub_s", "sub_mb"), ("in_s", "in_mb")):
-            seconds = statistics.median(r[mode][key] for r in rounds)
-            ratio = statistics.median(r[mode][key] / r["baseline"][key] for r in rounds)
-            peak = max(r[mode][mem] for r in rounds)
-            cells.append(f"{seconds:8.2f} s {ratio:5.2f}x {peak:5.0f} MB")
-        print(f"  {mode:18s} {cells[0]}   {cells[1]}")
-    print("  (peak: resident set of the child process; in-process peak includes the imports)")
+        for where in ("sub", "in"):
+            cell = ""
+            for key in (f"{where}_s", f"{where}_cpu"):
+                seconds = statistics.median(r[mode][key] for r in rounds)
+                ratio = statistics.median(r[mode][key] / r["baseline"][key] for r in rounds)
+                cell += f" {seconds:7.2f} s {ratio:5.2f}x"
+            if where == "sub":
+                cell += f" {max(r[mode]['sub_mb'] for r in rounds):5.0f} MB"
+            cells.append(cell)
+        print(f"  {mode:18s}  {cells[0]}    {cells[1]}")
+    print("  (wall and CPU seconds, user + system, all threads; ratios: medians of each round's"
+          " ratio to its baseline; peak: the child's resident set)")
 
 
 def main() -> None:
@@ -238,8 +254,8 @@ def main() -> None:
             print(f"one-hour log generated in {time.perf_counter() - t0:.0f} s,"
                   f" {hour.stat().st_size / 1e9:.2f} GB")
             result = subprocess_run("estimate .parquet", files, hour, tmp / "hour.parquet")
-            print(f"  cutforce estimate (MEDOB, friction) to .parquet: {result['seconds']:.1f} s,"
-                  f" peak {result['peak_mb']:.0f} MB")
+            print(f"  cutforce estimate (MEDOB, friction) to .parquet: {result['seconds']:.1f} s"
+                  f" wall, {result['cpu']:.1f} s CPU, peak {result['peak_mb']:.0f} MB")
 
 
 if __name__ == "__main__":
