@@ -65,11 +65,10 @@ class EstimateWriter:
 
     The rows go into a temporary file beside ``path`` (CSV: one write per chunk, the
     columns cast to text in two threads; Parquet: a row group per :data:`ROW_GROUP_ROWS`
-    rows); :meth:`close` renames it to ``path``,
-    :meth:`abort` removes it, and a ``with`` block aborts when it raises, so a failure
-    mid-stream leaves neither an output nor a temporary file. The layout is in the module
-    docstring; ``meta`` (JSON-serialisable) joins the Parquet provenance, with the
-    method, delay and LPF of the first chunk.
+    rows); :meth:`close` renames it to ``path``, :meth:`abort` removes it, and a ``with``
+    block aborts when it raises, so a failure mid-stream leaves neither an output nor a
+    temporary file. The layout is in the module docstring; ``meta`` (JSON-serialisable)
+    joins the Parquet provenance, with the method, delay and LPF of the first chunk.
 
     Parameters
     ----------
@@ -94,6 +93,7 @@ class EstimateWriter:
         self._pending: list[pa.Table] = []
         self._pending_rows = 0
         self._names: list[str] | None = None
+        self._schema: pa.Schema | None = None
 
     def __enter__(self) -> EstimateWriter:
         return self

@@ -7,9 +7,9 @@ from its friction map's by more than :data:`FEED_TOLERANCE`.
 
 Percentiles of a stream
 -----------------------
-A stream cannot be sorted, so percentiles come from a :class:`SpeedHistogram`: bins that are
-the leading 12 bits of a float64's exponent and mantissa, i.e. log-spaced within each octave
-with a relative width of at most 2⁻¹¹ (0.049 %), from 2⁻³⁰ m/s (1 nm/s) up; a percentile is
+A stream cannot be sorted, so percentiles come from a :class:`SpeedHistogram`: a speed's bin
+is its float64 exponent and the leading 11 bits of its mantissa (2048 bins per octave, a
+relative width of at most 2⁻¹¹ = 0.049 %), from 2⁻³⁰ m/s (1 nm/s) to 64 m/s; a percentile is
 the centre of the bin holding it (within 0.025 % of the sorted value). :class:`FeedTracker`
 feeds it chunk by chunk, and :func:`feed_motion` is the tracker fed one chunk: the counts are
 integers and the positions per bin minima and maxima, so any chunking gives the same result
