@@ -170,7 +170,7 @@ def cut():
     return cfg, nominal_stage(cfg), trace
 
 
-def test_chunk_estimator_equals_the_batch_estimate_bit_for_bit(cut):
+def test_the_streaming_estimator_equals_the_batch_estimate_bit_for_bit(cut):
     _, stage, trace = cut
     batch = estimate_force(trace, stage)
     est = StreamingEstimator(stage)
