@@ -13,11 +13,10 @@ import pyarrow.parquet as pq
 import pytest
 from live_helpers import LimitMonitor
 
-from cutforce.estimation import estimate_force
+from cutforce.estimation import StreamingEstimator, estimate_force
 from cutforce.io.mapping import SignalMapping
 from cutforce.live import archive as arch
 from cutforce.live.archive import Archive, read_archive, read_table
-from cutforce.live.estimator import ChunkEstimator
 from cutforce.live.frames import (
     HEADER,
     MAX_SAMPLES_UDP,
@@ -171,10 +170,10 @@ def cut():
     return cfg, nominal_stage(cfg), trace
 
 
-def test_chunk_estimator_equals_the_batch_estimate_bit_for_bit(cut):
+def test_the_streaming_estimator_equals_the_batch_estimate_bit_for_bit(cut):
     _, stage, trace = cut
     batch = estimate_force(trace, stage)
-    est = ChunkEstimator(stage)
+    est = StreamingEstimator(stage)
     with pytest.raises(ValueError, match="after the first chunk"):
         _ = est.delay
     parts = [est.process(trace.slice(a, min(a + 777, len(trace))))
@@ -282,7 +281,7 @@ def test_events_reach_the_archive_the_file_and_the_page_and_a_break_resets(tmp_p
     sink = JsonLinesSink(tmp_path / "events.jsonl")
     archive = Archive(tmp_path / "run", {"test": True}, clock=lambda: 0.0)
     seen = []
-    pipe = LivePipeline(ChunkEstimator(stage), 7000.0, 2, monitors=factory, sinks=[sink],
+    pipe = LivePipeline(StreamingEstimator(stage), 7000.0, 2, monitors=factory, sinks=[sink],
                         archive=archive, clock=lambda: 2000.0)
     pipe.alarms.listeners.append(seen.append)
     events = []
@@ -314,7 +313,7 @@ def test_events_reach_the_archive_the_file_and_the_page_and_a_break_resets(tmp_p
 
 def test_a_chunk_the_estimator_refuses_shows_as_no_estimate_and_the_stream_goes_on(cut):
     _, stage, trace = cut
-    pipe = LivePipeline(ChunkEstimator(stage), 7000.0, 2)
+    pipe = LivePipeline(StreamingEstimator(stage), 7000.0, 2)
     blocks = list(_blocks(trace, 1000))
     pipe.feed(blocks[0])
     bad = Trace(blocks[1].trace.time, blocks[1].trace.current, blocks[1].trace.motor_angle,

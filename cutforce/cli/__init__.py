@@ -30,7 +30,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "identify": ("cutforce.cli.identify:identify",
                  "Identify the stage from a swept-sine SWEEP trace."),
     "inspect": ("cutforce.cli.inspect:inspect_command",
-                "Show the channels, sample period, duration and gaps of a trace FILE."),
+                "Show what a trace FILE holds: its channels, sample periods, ranges and gaps."),
     "live": ("cutforce.cli.live:live_command",
              "Show the estimated force, its spectrum and the monitors' alarms on a live web"
              " page."),

@@ -2,16 +2,15 @@
 
 One process, one asyncio loop (:mod:`~cutforce.live.runner`): a source
 (:mod:`~cutforce.live.sources`: a replayed file, UDP or MQTT frames of
-:mod:`~cutforce.live.frames`) → the streaming estimator (:mod:`~cutforce.live.estimator`) →
-the monitors → the page (:mod:`~cutforce.live.view`, :mod:`~cutforce.live.server`, the
-files in ``static/``), the ``--events`` file (:mod:`~cutforce.live.outputs`), the archive
-(:mod:`~cutforce.live.archive`) and MQTT (:mod:`~cutforce.live.mqtt`); the chain itself is
-:mod:`~cutforce.live.pipeline`. docs/live.md describes the frame, the page's protocol and
-why this stack.
+:mod:`~cutforce.live.frames`) → the streaming estimator
+(:class:`cutforce.estimation.StreamingEstimator`) → the monitors → the page
+(:mod:`~cutforce.live.view`, :mod:`~cutforce.live.server`, the files in ``static/``), the
+``--events`` file (:mod:`~cutforce.live.outputs`), the archive (:mod:`~cutforce.live.archive`)
+and MQTT (:mod:`~cutforce.live.mqtt`); the chain itself is :mod:`~cutforce.live.pipeline`.
+docs/live.md describes the frame, the page's protocol and why this stack.
 """
 
 from cutforce.live.archive import Archive, ArchiveContents, latest_run, read_archive
-from cutforce.live.estimator import ChunkEstimator
 from cutforce.live.frames import Block, Frame, FrameError, FrameJoiner, decode_frame, encode_frame
 from cutforce.live.pipeline import LivePipeline, Monitor, MonitorChunk, MonitorFactory
 from cutforce.live.runner import DEFAULT_PORT, LiveRun, LiveSettings
@@ -23,7 +22,6 @@ __all__ = [
     "Archive",
     "ArchiveContents",
     "Block",
-    "ChunkEstimator",
     "Frame",
     "FrameError",
     "FrameJoiner",

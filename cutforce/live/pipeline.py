@@ -25,8 +25,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from cutforce.estimation.estimator import StreamingEstimator
 from cutforce.live.archive import Archive
-from cutforce.live.estimator import ChunkEstimator
 from cutforce.live.frames import Block
 from cutforce.live.view import LiveView
 from cutforce.observers import ForceEstimate
@@ -195,7 +195,7 @@ class LivePipeline:
 
     Parameters
     ----------
-    estimator : ChunkEstimator
+    estimator : StreamingEstimator
         The streaming estimator (``process(chunk) -> ForceEstimate``, ``delay``,
         ``finish()``).
     spindle_speed : float
@@ -216,7 +216,7 @@ class LivePipeline:
 
     def __init__(
         self,
-        estimator: ChunkEstimator,
+        estimator: StreamingEstimator,
         spindle_speed: float,
         flutes: int,
         *,

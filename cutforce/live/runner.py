@@ -22,9 +22,9 @@ import numpy as np
 import uvicorn
 
 from cutforce.estimation.design import EstimatorSettings
+from cutforce.estimation.estimator import StreamingEstimator
 from cutforce.friction.map import FrictionMap
 from cutforce.live.archive import FLUSH_INTERVAL, Archive, run_folder_name
-from cutforce.live.estimator import ChunkEstimator
 from cutforce.live.frames import Block
 from cutforce.live.mqtt import MqttLink, MqttSource
 from cutforce.live.outputs import JsonLinesSink
@@ -175,7 +175,7 @@ class LiveRun:
             self.archive_folder = None
         rate = s.rate if s.source.kind == "replay" else 1.0
         self.pipeline = LivePipeline(
-            ChunkEstimator(s.stage, s.friction, s.settings), s.spindle_speed, s.flutes,
+            StreamingEstimator(s.stage, s.friction, s.settings), s.spindle_speed, s.flutes,
             monitors=s.monitors, sinks=sinks, archive=archive, rate=rate, kinds=s.kinds,
         )  # fmt: skip
         config = {**s.run_info, "source": self.source.description,
