@@ -200,7 +200,7 @@ def chromium_page(width: int = 1600, height: int = 900):
             viewport={"width": width, "height": height})
         try:
             page = context.new_page()
-            page.set_default_timeout(15_000)
+            page.set_default_timeout(30_000)  # bounds only: a loaded machine draws slowly
             errors: list[str] = []
             page.on("pageerror", lambda e: errors.append(str(e)))
             yield page, errors

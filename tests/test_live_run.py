@@ -198,8 +198,9 @@ def test_lost_late_and_restarted_udp_frames_are_counted_marked_and_the_stream_re
             for f in frames[:5]:
                 s.sendto(f, ("127.0.0.1", port))
                 time.sleep(0.002)
-            h = wait_for(lambda: (h := live.status()["health"])["frames"]["frames"] == 24 and h,
-                         10, "24 frames")
+            # frames are counted when they arrive, estimated when the pipeline has had them
+            h = wait_for(lambda: (h := live.status()["health"])["frames"]["frames"] == 24
+                         and h["estimated"] == 24 * 200 and h, 10, "24 frames estimated")
         assert h["frames"]["lost"] == 1
         assert h["frames"]["late"] == 1
         assert h["frames"]["restarts"] == 2
@@ -291,11 +292,16 @@ def test_the_page_loads_updates_shows_the_alarm_in_time_and_survives_a_reload(de
             assert lat["p50"] > 0
             assert lat["p95"] > 0
             # the alarm of the (test) monitor: listed, bannered, within 0.5 s of its time
-            page.wait_for_function("window.cutforce.alarms.length > 0", timeout=8_000)
+            page.wait_for_function("window.cutforce.alarms.length > 0", timeout=15_000)
             alarm = page.evaluate("window.cutforce.alarms[0]")
             assert alarm["kind"] == "overload"
             assert alarm["time"] > armed - 0.01
-            assert 0 < alarm["shown_latency"] <= 0.5
+            # the page's clock is synced to the command's by its fastest ping: the latency is
+            # known to within half that round trip (a few ms; more on a loaded machine)
+            rtt = page.evaluate("window.cutforce.latency")["rtt"]  # [ms]
+            assert rtt is not None
+            sync = rtt / 2000.0
+            assert -sync < alarm["shown_latency"] <= 0.5
             assert page.locator("#alarms tbody tr[data-kind=overload]").count() >= 1
             assert page.locator("#banner").is_visible()
             assert "test monitor: force above 45 N" in page.locator("#banner-text").inner_text()

@@ -139,7 +139,7 @@ function frameLoop() {
       alarm_latency: state.alarmLatencies.length ? Math.max(...state.alarmLatencies) : null,
       draw_ms: quantile(state.drawTimes, 0.5),
     };
-    window.cutforce.latency = { p50: report.p50, p95: report.p95, n: report.n };
+    window.cutforce.latency = { p50: report.p50, p95: report.p95, n: report.n, rtt: report.rtt };
     window.cutforce.rate = report.rate;
     send({ type: "ack", seq: u.header.seq, report });
     renderHealth(u.header.health, report);
