@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from cutforce.estimation.calibration import calibrate_observer, force_free_error
 from cutforce.identification import estimate_frf, fit_frf, read_stage_file
-from cutforce.identification.calibration import calibrate_observer, force_free_error
 from cutforce.identification.select import (
     LUMPED,
     excited_band,
@@ -25,8 +25,7 @@ from cutforce.identification.select import (
 from cutforce.identification.stage_file import load_stage, save_identification
 from cutforce.identification.sweep_friction import sweep_friction, without_friction
 from cutforce.identification.verdict import verdict
-from cutforce.simulation import StageConfig, load_preset, simulate
-from cutforce.studies.design import catalog_machine
+from cutforce.simulation import StageConfig, catalog_machine, load_preset, simulate
 from cutforce.studies.reference import reference_stage, true_lumped
 
 

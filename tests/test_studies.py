@@ -18,18 +18,18 @@ import pytest
 from click.testing import CliRunner
 
 from cutforce.cli import main
-from cutforce.observers.base import ForceObserver
+from cutforce.estimation import friction as friction_module
+from cutforce.estimation.estimator import StreamingEstimator
 from cutforce.simulation import load_preset, nominal_stage
 from cutforce.studies import (
     BandwidthResult,
     SpindleSweepResult,
     bandwidth_study,
-    has_lags,
+    identified_stage,
     run_seed,
     sine_phasor,
     spindle_sweep_study,
 )
-from cutforce.studies.design import identified_stage
 
 #: 8 frequencies over 10–1000 Hz, three of them around the 400 Hz resonance of ``ideal``
 BANDWIDTH_FREQUENCIES = (10.0, 30.0, 100.0, 200.0, 350.0, 400.0, 450.0, 1000.0)
@@ -85,8 +85,8 @@ def test_run_seeds_are_distinct_and_independent_of_the_speed_list():
 
 
 def test_lag_compensation_follows_what_the_stage_knows():
-    assert not has_lags(nominal_stage(load_preset("ideal")))
-    assert has_lags(nominal_stage(load_preset("paper2016")))
+    assert not nominal_stage(load_preset("ideal")).has_lags
+    assert nominal_stage(load_preset("paper2016")).has_lags
 
 
 # -- bandwidth (paper Fig. 4) ------------------------------------------------------------
@@ -162,19 +162,19 @@ def test_lag_compensation_lowers_the_medob_error_up_to_10000(sweep):
 
 def test_studies_use_the_given_stage_and_never_see_the_true_force(monkeypatch):
     seen = []
-    original = ForceObserver._estimate_with_motion
-    original_estimate = ForceObserver.estimate
+    original_run = friction_module._IdleRun.__init__
+    original_estimate = StreamingEstimator.process
 
-    def guarded_motion(self, trace):
-        seen.append(trace.force_true is None)
-        return original(self, trace)
+    def guarded_run(self, source):
+        seen.append(getattr(source, "force_true", None) is None)
+        return original_run(self, source)
 
-    def guarded_estimate(self, trace):
-        seen.append(trace.force_true is None)
-        return original_estimate(self, trace)
+    def guarded_estimate(self, chunk):
+        seen.append(chunk.force_true is None)
+        return original_estimate(self, chunk)
 
-    monkeypatch.setattr(ForceObserver, "_estimate_with_motion", guarded_motion)
-    monkeypatch.setattr(ForceObserver, "estimate", guarded_estimate)
+    monkeypatch.setattr(friction_module._IdleRun, "__init__", guarded_run)
+    monkeypatch.setattr(StreamingEstimator, "process", guarded_estimate)
     cfg = load_preset("paper2016")
     good = spindle_sweep_study(cfg, [7000.0], methods=["medob"], cut_duration=0.2)
     wrong = nominal_stage(cfg).replace(table_mass=2.0 * cfg.nominal.table_mass, source="wrong")

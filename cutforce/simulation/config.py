@@ -9,17 +9,13 @@ know from data sheets and commissioning (see :func:`nominal_stage`).
 from __future__ import annotations
 
 import math
-import tomllib
-from importlib import resources
-from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from cutforce.machine import Machine, machine_from_dict
 from cutforce.models.chain import Element, MultiMassChain, Spring
 from cutforce.stage import StageParameters
-
-PRESET_PACKAGE = "cutforce.simulation.presets"
 
 
 class _Strict(BaseModel):
@@ -233,58 +229,6 @@ class StageConfig(_Strict):
     nominal: NominalConfig
 
 
-def preset_names() -> list[str]:
-    """Return the names of the presets shipped with cutforce."""
-    files = resources.files(PRESET_PACKAGE)
-    return sorted(p.name[:-5] for p in files.iterdir() if p.name.endswith(".toml"))
-
-
-def load_preset(name_or_path: str | Path) -> StageConfig:
-    """Load a preset by name (``"ideal"``, ``"paper2016"``, ``"family-<seed>-<index>"``) or file.
-
-    A ``family-…`` name is a member of the seeded stage family
-    (:mod:`cutforce.simulation.family`), generated on the fly from its TOML.
-
-    Raises
-    ------
-    ValueError
-        Unknown name, unreadable TOML, or a value that fails validation (the message names
-        the file and the offending key).
-    """
-    path = Path(name_or_path)
-    if path.suffix == ".toml" or path.exists():
-        label = str(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as exc:
-            raise ValueError(f"{label}: cannot read preset ({exc.strerror})") from exc
-    else:
-        from cutforce.simulation.family import FAMILY_PATTERN, family_toml  # uses this module
-
-        name = str(name_or_path)
-        member = FAMILY_PATTERN.fullmatch(name)
-        label = f"preset {name}"
-        if member is not None:
-            text = family_toml(int(member.group(1)), int(member.group(2)))
-        elif name in preset_names():
-            text = resources.files(PRESET_PACKAGE).joinpath(f"{name}.toml").read_text("utf-8")
-        else:
-            raise ValueError(
-                f"unknown preset {name!r} (available: {', '.join(preset_names())}, or a"
-                " stage-family member family-<seed>-<index>)"
-            )
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{label}: invalid TOML: {exc}") from exc
-    try:
-        return StageConfig.model_validate(data)
-    except ValidationError as exc:
-        first = exc.errors()[0]
-        where = ".".join(str(p) for p in first["loc"])
-        raise ValueError(f"{label}: {where}: {first['msg']}") from exc
-
-
 def nominal_stage(config: StageConfig) -> StageParameters:
     """Return the stage parameters a user of this virtual machine would start from.
 
@@ -304,4 +248,35 @@ def nominal_stage(config: StageConfig) -> StageParameters:
         motor_dead_time=n.motor_dead_time,
         table_dead_time=n.table_dead_time,
         source=n.source or f"nominal values of preset {config.name}",
+    )
+
+
+def catalog_machine(config: StageConfig) -> Machine:
+    """Return the machine file a user of this virtual machine would write: catalog data only.
+
+    Torque constant, screw lead, designed current-loop bandwidth and encoder resolutions
+    come from the preset's ``[nominal]`` table (its catalog part), the logging period from
+    ``[timing]``.
+    """
+    n = config.nominal
+    encoders = {
+        k: v
+        for k, v in (
+            ("motor_counts_per_rev", n.motor_counts_per_rev),
+            ("linear_resolution", n.linear_resolution),
+        )
+        if v is not None
+    }
+    return machine_from_dict(
+        {
+            "drive": {
+                "torque_constant": n.torque_constant,
+                "screw_lead": n.screw_lead,
+                "current_loop_bandwidth": n.omega_cc,
+            },
+            "encoders": encoders,
+            "signals": {"sample_period": config.timing.sample_period},
+            "name": config.name,
+        },
+        source=f"catalog of preset {config.name}",
     )

@@ -2,7 +2,7 @@
 
 Member ``k`` of family ``s`` is the preset ``family-<s>-<k>``: :func:`family_member` draws it
 from ``SeedSequence([s, k])``, tunes its controller and writes it as preset TOML
-(:func:`family_toml`); :func:`~cutforce.simulation.config.load_preset` accepts the name, and
+(:func:`family_toml`); :func:`~cutforce.simulation.loader.load_preset` accepts the name, and
 :func:`write_family` writes the files, so a failing case reruns by name or by file.
 
 What a member draws (catalog ranges of ball-screw axes; every value in the TOML):

@@ -1,6 +1,6 @@
 """Write a :class:`~cutforce.simulation.config.StageConfig` back to preset TOML.
 
-The inverse of :func:`~cutforce.simulation.config.load_preset`: every section as a table,
+The inverse of :func:`~cutforce.simulation.loader.load_preset`: every section as a table,
 the chain's elements and springs as arrays of inline tables, each key followed by the
 field's description (its unit) as a comment, so a generated preset reads like a shipped one.
 ``load_preset`` of the written text gives back an equal configuration (floats are written

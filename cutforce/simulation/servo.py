@@ -248,7 +248,7 @@ def loop_model(config: StageConfig, *, sweep: bool = False) -> LoopModel:
     -------
     LoopModel
     """
-    from cutforce.simulation.simulator import plant_state_space  # the simulator's own plant
+    from cutforce.simulation.plant import plant_state_space  # the simulator's own plant
 
     ctrl, timing = (sweep_controller(config) if sweep else config.controller), config.timing
     h, tc = timing.plant_step, timing.control_period

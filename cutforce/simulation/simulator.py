@@ -8,7 +8,6 @@ what the machine logs, plus the dynamometer channel and (kept apart) the true fo
 
 from __future__ import annotations
 
-import functools
 import json
 import math
 from collections.abc import Callable
@@ -18,70 +17,17 @@ from typing import Literal
 import numpy as np
 import scipy.signal
 
-from cutforce.models.current import lag_state_space
-from cutforce.models.statespace import StateSpace
 from cutforce.simulation import engine
-from cutforce.simulation.config import DriveConfig, PlantConfig, StageConfig, load_preset
+from cutforce.simulation.config import StageConfig
+from cutforce.simulation.loader import load_preset
 from cutforce.simulation.milling import MillingConditions, tabulate
+from cutforce.simulation.plant import discrete_plant
 from cutforce.simulation.servo import current_filter_sos, sweep_controller
 from cutforce.trace import Trace, TraceMeta
 
 Scenario = Literal["sweep", "idle", "cut", "sine-load"]
 SCENARIOS: tuple[str, ...] = ("sweep", "idle", "cut", "sine-load")
 _CHUNK_STEPS = 200_000
-
-
-def plant_state_space(config: StageConfig | _PlantOnly) -> StateSpace:
-    """Continuous plant with the current loop: inputs ``[i_cmd, f_0 .. f_{N-1}]``.
-
-    The state is the chain state followed by the states of the true current response
-    (:func:`~cutforce.models.current.lag_state_space` of the drive: ω_cc, then the extra lag
-    of its order); the motor torque is K_t times the actual current.
-    Outputs are ``[θ_m, x_t]``.
-    """
-    chain = config.plant.chain()
-    mech = chain.state_space_all_inputs()
-    n_mech, n_el = mech.B.shape
-    drive = config.drive
-    a_l, b_l, c_l = lag_state_space(
-        drive.omega_cc, drive.omega_extra, drive.extra_order, drive.extra_damping
-    )
-    n = n_mech + a_l.shape[0]
-    a = np.zeros((n, n))
-    b = np.zeros((n, n_el + 1))
-    a[:n_mech, :n_mech] = mech.A
-    b[:n_mech, 1:] = mech.B
-    kt = config.drive.torque_constant
-    if a_l.shape[0]:
-        a[n_mech:, n_mech:] = a_l
-        b[n_mech:, 0] = b_l[:, 0]
-        a[:n_mech, n_mech:] = kt * np.outer(mech.B[:, 0], c_l[0])
-    else:
-        b[:n_mech, 0] = kt * mech.B[:, 0]
-    c = np.zeros((2, n))
-    c[:, :n_mech] = mech.C
-    return StateSpace(a, b, c, np.zeros((2, n_el + 1)))
-
-
-@functools.lru_cache(maxsize=32)
-def _discrete_plant(plant_key: str, drive_key: str, plant_step: float) -> tuple:
-    """Exact ZOH plant matrices, cached: a series of runs reuses one discretization.
-
-    The keys are ``json.dumps`` of the model dumps (which, unlike pydantic's JSON, keeps
-    ``inf`` for an ideal current loop).
-    """
-    cfg = _PlantOnly(
-        plant=PlantConfig.model_validate(json.loads(plant_key)),
-        drive=DriveConfig.model_validate(json.loads(drive_key)),
-    )
-    disc = plant_state_space(cfg).discretize(plant_step)
-    return disc.A, disc.B
-
-
-@dataclass(frozen=True)
-class _PlantOnly:
-    plant: PlantConfig
-    drive: DriveConfig
 
 
 @dataclass(frozen=True)
@@ -316,7 +262,7 @@ def simulate(
         )
     extra.update(ref.extra)
 
-    ad, bd = _discrete_plant(
+    ad, bd = discrete_plant(
         json.dumps(cfg.plant.model_dump()), json.dumps(cfg.drive.model_dump()), h
     )
     chain = cfg.plant.chain()

@@ -5,7 +5,7 @@ user runs on a new machine, with nothing but the logs and the catalog:
 
 1. a simulated sweep → :func:`~cutforce.identification.select.identify_stage` (model chosen
    by validation, total uncertainties) → optionally
-   :func:`~cutforce.identification.calibration.calibrate_observer`: MEDOB's model chosen
+   :func:`~cutforce.estimation.calibration.calibrate_observer`: MEDOB's model chosen
    among the equivalent ones by its force-free output in the member's tooth-pass band;
 2. per spindle speed (tooth pass at 0.35, 0.8, 1.0 and 1.4 times the first resonance:
    below, near, at, above): five idling runs → a friction map per estimator (runs 1–2
@@ -37,22 +37,22 @@ from typing import Any
 
 import numpy as np
 
-from cutforce.evaluation import error_std
-from cutforce.friction.map import FrictionMap
-from cutforce.identification.calibration import calibrate_observer, choose_observer
-from cutforce.identification.select import LUMPED, identify_stage
-from cutforce.observers import make_observer
-from cutforce.simulation import StageConfig, load_preset, simulate
-from cutforce.simulation.family import family_name
-from cutforce.stage import StageParameters
-from cutforce.studies.design import (
+from cutforce.estimation import (
     DEFAULT_DESIGN,
     DISCARD_RUNS,
-    IDLE_RUNS,
     EstimatorDesign,
-    catalog_machine,
-    encoder_options,
+    EstimatorSettings,
+    build_friction_map,
 )
+from cutforce.estimation.calibration import calibrate_observer, choose_observer
+from cutforce.evaluation import error_std
+from cutforce.identification.select import LUMPED, identify_stage
+from cutforce.machine import Machine
+from cutforce.observers import make_observer
+from cutforce.simulation import StageConfig, catalog_machine, load_preset, simulate
+from cutforce.simulation.family import family_name
+from cutforce.stage import StageParameters
+from cutforce.studies.common import IDLE_RUNS
 from cutforce.studies.reference import reference_stage, true_lumped
 
 __all__ = [
@@ -266,7 +266,7 @@ class _Job:
     design: EstimatorDesign
     fractional_delay: bool
     calibrate: bool
-    kalman_fallback: bool
+    kalman_fallback: str
 
 
 #: Design bandwidths [Hz] the Kalman observer tries in turn: above the mode of a structure
@@ -274,14 +274,21 @@ class _Job:
 KALMAN_BANDWIDTHS = (2000.0, 1400.0, 1000.0, 700.0)
 
 
-def _kalman_cutoff(stage: StageParameters, machine, job: _Job) -> float:
+def _settings(method: str, machine: Machine, job: _Job) -> EstimatorSettings:
+    """Return the settings of one estimator in the study: lag compensation, catalog encoders."""
+    return EstimatorSettings.for_machine(machine, method, True, job.design)
+
+
+def _kalman_cutoff(stage: StageParameters, machine: Machine, job: _Job) -> float:
     """Return the highest of :data:`KALMAN_BANDWIDTHS` the Kalman design reaches."""
     from cutforce.observers.kalman import KalmanObserver
 
-    options = {**encoder_options("kalman", machine), "fractional_delay": job.fractional_delay}
+    options = {**_settings("kalman", machine, job).observer_options(),
+               "fractional_delay": job.fractional_delay}
     for cutoff in KALMAN_BANDWIDTHS:
+        options["cutoff"] = cutoff
         try:
-            KalmanObserver(stage, chain=stage.chain, cutoff=cutoff,
+            KalmanObserver(stage, chain=stage.chain,
                            sample_period=machine.signals.sample_period or 50e-6, **options)
         except ValueError:
             continue
@@ -289,24 +296,28 @@ def _kalman_cutoff(stage: StageParameters, machine, job: _Job) -> float:
     raise ValueError(f"no Kalman design bandwidth in {KALMAN_BANDWIDTHS} Hz is reachable")
 
 
-def _options(method: str, stage: StageParameters, machine, job: _Job) -> dict[str, Any]:
-    """Observer options of one estimator in the study (without friction map and period)."""
-    options = {**job.design.observer_options(), **encoder_options(method, machine),
-               "fractional_delay": job.fractional_delay}
+def _extra(method: str, stage: StageParameters, machine: Machine, job: _Job) -> dict[str, Any]:
+    """Observer options on top of the settings' (fractional delay; Kalman's chain, band)."""
+    options: dict[str, Any] = {"fractional_delay": job.fractional_delay}
     if method == "kalman":
         options["chain"] = stage.chain
         options["cutoff"] = _kalman_cutoff(stage, machine, job)
     return options
 
 
-def _score(method: str, stage: StageParameters, idle: list, cut, machine, job: _Job,
+def _options(method: str, stage: StageParameters, machine: Machine, job: _Job) -> dict[str, Any]:
+    """Observer options of one estimator in the study (without friction map and period)."""
+    return {**_settings(method, machine, job).observer_options(),
+            **_extra(method, stage, machine, job)}
+
+
+def _score(method: str, stage: StageParameters, idle: list, cut, machine: Machine, job: _Job,
            cutoff: float) -> float:
-    options = _options(method, stage, machine, job)
-    fmap = FrictionMap.from_idle_runs(idle, stage, discard=DISCARD_RUNS, method=method,
-                                      **job.design.friction_options(), **options)
+    settings, extra = _settings(method, machine, job), _extra(method, stage, machine, job)
+    fmap = build_friction_map(idle, stage, settings, discard=DISCARD_RUNS, **extra)
     observed = cut.without_truth()
     observer = make_observer(method, stage, friction=fmap, sample_period=observed.sample_period,
-                             **options)
+                             **{**settings.observer_options(), **extra})
     return error_std(observer.estimate(observed), tuple(cut.meta.extra["cut_window"]),
                      cutoff=cutoff)
 
@@ -466,7 +477,7 @@ def robustness_study(
     kalman_fallback : {"output", "chain", "none"}
         When the Kalman case runs MEDOB instead: per speed, where MEDOB's force-free output
         on the sweep around the tooth pass is smaller
-        (:func:`~cutforce.identification.calibration.choose_observer`); where the identified
+        (:func:`~cutforce.estimation.calibration.choose_observer`); where the identified
         chain misses modes of the band; never.
     first_member : int
         Index of the first member.

@@ -1,0 +1,266 @@
+"""``cutforce study bandwidth|spindle-sweep``: run a study, print a rich table or JSON.
+
+``--json`` prints one JSON array with one object per case, one case per line (method and
+frequency, or spindle speed, method and lag setting, plus the figures); otherwise a rich
+table goes to stdout. Progress goes to stderr.
+"""
+
+from __future__ import annotations
+
+import math
+
+import click
+from rich import box
+from rich.console import Console
+from rich.table import Table
+
+from cutforce.cli.common import TraceProgress, dump_records, fail_on_error, numbers_option
+from cutforce.estimation import SpindleSweepResult
+from cutforce.studies import (
+    DEFAULT_SPINDLE_SPEEDS,
+    BandwidthResult,
+    bandwidth_study,
+    default_frequencies,
+    identified_stage,
+    resolve_preset,
+    spindle_sweep_study,
+)
+
+__all__ = ["bandwidth_table", "spindle_sweep_table", "study"]
+
+
+def _cell(db: float, deg: float) -> str:
+    return f"{db:+.2f} dB {deg:+.1f}°"
+
+
+def bandwidth_table(result: BandwidthResult) -> Table:
+    """Tabulate a bandwidth study: per frequency, response and deviation of each method.
+
+    Parameters
+    ----------
+    result : BandwidthResult
+        Study result.
+
+    Returns
+    -------
+    rich.table.Table
+    """
+    table = Table(
+        title=f"estimation bandwidth, preset {result.preset} ({result.sine_amplitude:g} N sine)",
+        box=box.SIMPLE_HEAD,
+        pad_edge=False,
+        caption=(
+            f"observer LPF (g/(s+g))^{result.design.order}, g = {result.design.cutoff:g} Hz;"
+            f" lag compensation {'on' if result.lag_compensation else 'off'};"
+            + (
+                " table held still;"
+                if result.spindle_speed is None
+                else f" load during the {result.spindle_speed:g} min^-1 feed, friction"
+                " compensated from idling runs;"
+            )
+            + f" stage: {result.stage_source};"
+            " cells: amplitude in dB, phase in degrees;"
+            f" deviation = response / design response; {result.elapsed:.1f} s"
+        ),
+    )
+    table.add_column("f [Hz]", justify="right")
+    first = result.for_method(result.methods[0])
+    table.add_column("design", justify="right")
+    for m in result.methods:
+        table.add_column(m, justify="right")
+        table.add_column(f"{m} deviation", justify="right")
+    per_method = {m: result.for_method(m) for m in result.methods}
+    for i, rec in enumerate(first):
+        row = [
+            f"{rec.frequency:.4g}",
+            _cell(20 * math.log10(rec.design_amplitude_ratio), rec.design_phase),
+        ]
+        for m in result.methods:
+            r = per_method[m][i]
+            row.append(_cell(r.amplitude_db, r.phase))
+            row.append(_cell(r.deviation_db, r.deviation_phase))
+        table.add_row(*row)
+    return table
+
+
+def spindle_sweep_table(result: SpindleSweepResult) -> Table:
+    """Tabulate a spindle sweep: error std per speed × method, "without → with" lag comp.
+
+    One column per estimator keeps four estimators within an 80-column terminal. The
+    reference spread is shown as MEDOB (the paper's estimator) filters it, when it is in
+    the study.
+
+    Parameters
+    ----------
+    result : SpindleSweepResult
+        Study result.
+
+    Returns
+    -------
+    rich.table.Table
+    """
+    duration = "preset default" if result.cut_duration is None else f"{result.cut_duration:g} s"
+    shown = "medob" if "medob" in result.methods else result.methods[-1]
+    table = Table(
+        title=f"estimation error std [N], preset {result.preset} (cf. paper Fig. 19)",
+        box=box.SIMPLE_HEAD,
+        pad_edge=False,
+        padding=(0, 1),
+        collapse_padding=True,
+        caption=(
+            "cells: without → with phase-lag compensation; bold: the smallest with it."
+            " Error: estimate − dynamometer, both through the 400 Hz 8th-order zero-phase"
+            " low-pass"
+            + (" (the dynamometer also through the observer's own)" if result.match_lpf else "")
+            + ", over the full-engagement window. ref: std of the dynamometer force (as"
+            f" {shown} filters it); friction repeatability: see --json or the report;"
+            f" cut duration {duration}; seed {result.seed}; observer LPF"
+            f" g = {result.design.cutoff:g} Hz, order {result.design.order}; friction bins"
+            f" {result.design.bin_width * 1e6:g} um; {result.elapsed:.1f} s"
+        ),
+    )
+    table.add_column("n\n1/min", justify="right", no_wrap=True)
+    table.add_column("f_tp\nHz", justify="right", no_wrap=True)
+    for method in result.methods:
+        table.add_column(f"{method}\nraw → lag", justify="right", no_wrap=True)
+    table.add_column("ref\nN", justify="right", no_wrap=True)
+    for speed in result.spindle_speeds:
+        lagged = {m: result.error(speed, m, True) for m in result.methods}
+        best = min(lagged.values())
+        record = result.record(speed, shown, True)
+        row = [f"{speed:g}", f"{record.tooth_pass_frequency:.4g}"]
+        for m in result.methods:
+            cell = f"{result.error(speed, m, False):.2f} → {lagged[m]:.2f}"
+            row.append(f"[bold]{cell}[/]" if lagged[m] == best else cell)
+        row.append(f"{record.reference_std:.2f}")
+        table.add_row(*row)
+    return table
+
+
+STAGE_OPTION = click.option(
+    "--stage",
+    "stage_source",
+    type=click.Choice(["identified", "nominal"]),
+    default="identified",
+    show_default=True,
+    help="Estimator parameters: identified from a simulated sweep (auto model), or the"
+    " preset's nominal (data-sheet) values.",
+)
+
+
+@click.group("study")
+def study() -> None:
+    """Run an end-to-end study on a simulator preset (paper Figs. 4 and 19)."""
+
+
+@study.command("bandwidth")
+@click.option(
+    "--preset", default="ideal", show_default=True, help="Simulator preset name or TOML file."
+)
+@click.option(
+    "--frequencies",
+    callback=numbers_option("frequency"),
+    help="Load frequencies [Hz], comma-separated (default: 25 log-spaced, 10-1000).",
+)
+@click.option(
+    "--seed",
+    type=click.IntRange(min=0),
+    default=0,
+    show_default=True,
+    help="Random seed of the simulated runs.",
+)
+@click.option(
+    "--spindle-speed",
+    type=click.FloatRange(min=0.0, min_open=True),
+    help="Apply the load during the feed of this spindle speed's cutting trajectory"
+    " [min^-1], friction compensated from idling runs (default: table held still).",
+)
+@STAGE_OPTION
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON record per case.")
+def bandwidth_command(
+    preset: str,
+    frequencies: list[float] | None,
+    seed: int,
+    spindle_speed: float | None,
+    stage_source: str,
+    as_json: bool,
+) -> None:
+    """Amplitude and phase of DOB, MEDOB and Kalman under a sinusoidal load (paper Fig. 4)."""
+    freqs = default_frequencies() if frequencies is None else frequencies
+    with fail_on_error():
+        cfg = resolve_preset(preset)
+        stage = identified_stage(cfg, seed=seed) if stage_source == "identified" else None
+        with TraceProgress(Console(stderr=True), "bandwidth study") as progress:
+            result = bandwidth_study(
+                cfg,
+                freqs,
+                stage=stage,
+                spindle_speed=spindle_speed,
+                seed=seed,
+                progress=progress,
+            )
+        if as_json:
+            click.echo(dump_records(result.to_records()))
+        else:
+            Console().print(bandwidth_table(result))
+
+
+@study.command("spindle-sweep")
+@click.option(
+    "--preset", default="paper2016", show_default=True, help="Simulator preset name or TOML file."
+)
+@click.option(
+    "--speeds",
+    callback=numbers_option("spindle speed"),
+    help="Spindle speeds [min^-1], comma-separated "
+    f"(default: {','.join(f'{s:g}' for s in DEFAULT_SPINDLE_SPEEDS)}).",
+)
+@click.option(
+    "--duration",
+    type=click.FloatRange(min=0.0, min_open=True),
+    help="Full-engagement time per run [s] (default: the preset's).",
+)
+@click.option(
+    "--seed",
+    type=click.IntRange(min=0),
+    default=0,
+    show_default=True,
+    help="Base random seed (each run derives its own).",
+)
+@STAGE_OPTION
+@click.option(
+    "--no-lpf-matching",
+    "strict",
+    is_flag=True,
+    help="Score against the dynamometer through the 400 Hz comparison filter only (the"
+    " paper's literal procedure); by default the reference also passes the observer's own"
+    " low-pass, so the score is the error against the estimator's design response.",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON record per case.")
+def spindle_sweep_command(
+    preset: str,
+    speeds: list[float] | None,
+    duration: float | None,
+    seed: int,
+    stage_source: str,
+    strict: bool,
+    as_json: bool,
+) -> None:
+    """Error std of thrust, DOB, MEDOB and Kalman over spindle speed (paper Figs. 12-19)."""
+    with fail_on_error():
+        cfg = resolve_preset(preset)
+        stage = identified_stage(cfg, seed=seed) if stage_source == "identified" else None
+        with TraceProgress(Console(stderr=True), "spindle sweep") as progress:
+            result = spindle_sweep_study(
+                cfg,
+                DEFAULT_SPINDLE_SPEEDS if speeds is None else speeds,
+                stage=stage,
+                cut_duration=duration,
+                seed=seed,
+                progress=progress,
+                match_lpf=not strict,
+            )
+        if as_json:
+            click.echo(dump_records(result.to_records()))
+        else:
+            Console().print(spindle_sweep_table(result))
