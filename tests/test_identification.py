@@ -34,6 +34,7 @@ from cutforce.identification.response import (
     dual_inertia_accelerations,
     logging_response,
 )
+from cutforce.identification.select import identify_stage
 from cutforce.io import save_trace
 from cutforce.machine import Machine, load_machine, machine_from_dict
 from cutforce.models import Element, MultiMassChain, Spring
@@ -494,14 +495,28 @@ def test_cli_identify_end_to_end(tmp_path, paper_cfg, paper_sweep):
                        "current_loop_bandwidth = 4000.0\n[signals]\nsample_period = 50e-6\n")
     out, plot = tmp_path / "stage.toml", tmp_path / "fit.png"
     result = CliRunner().invoke(cli.main, ["identify", str(sweep), "--machine", str(machine),
-                                           "-o", str(out), "--plot", str(plot)])
+                                           "-o", str(out), "--plot", str(plot),
+                                           "--tooth-pass", "60,400"])
     assert result.exit_code == 0, result.output + result.stderr
     assert "motor_dead_time" in result.output
-    assert "extra factor" in result.output
+    # the model is chosen by validation, and the verdict says which, why, and what is off
+    check = identify_stage(paper_sweep, load_machine(machine))
+    label = check.fit.spec.label()
+    assert f"verdict: model {label} — " in result.output
+    assert "validation error" in result.output
+    for candidate in check.candidates:
+        assert candidate.label in result.output
+    assert "verdict: residual per octave" in result.output
+    assert "σ structure" in result.output
+    # paper2016 resonates at 321-432 Hz, inside the tooth-pass range given
+    assert "warning [tooth-pass-resonance]" in result.output
     stage = load_stage(out, load_machine(machine))
-    check = identify(paper_sweep, load_machine(machine), model="auto").to_stage()
-    assert stage.motor_inertia == pytest.approx(check.motor_inertia, rel=1e-9)
-    assert stage.table_dead_time == pytest.approx(check.table_dead_time, rel=1e-9)
+    lumped = check.to_stage()
+    assert stage.motor_inertia == pytest.approx(lumped.motor_inertia, rel=1e-9)
+    assert stage.table_dead_time == pytest.approx(lumped.table_dead_time, rel=1e-9)
+    text = out.read_text(encoding="utf-8")
+    assert f'model_label = "{label}"' in text
+    assert "tooth-pass-resonance" in text
     assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
@@ -515,6 +530,8 @@ def test_cli_identify_bad_input_exits_1_with_one_line(tmp_path, paper_sweep):
         ([str(sweep), "--machine", str(machine)], "at least 256 are needed"),
         ([str(tmp_path / "none.parquet"), "--machine", str(machine)], "none.parquet"),
         ([str(sweep), "--machine", str(machine), "--masses", "3"], "needs --model chain"),
+        ([str(sweep), "--machine", str(machine), "--model", "dual", "--masses", "3"],
+         "needs --model chain"),
     ):
         result = runner.invoke(cli.main, ["identify", *args, "-o", str(tmp_path / "s.toml")])
         assert result.exit_code == 1, result.output
@@ -538,10 +555,11 @@ def test_cli_identify_reads_a_mapped_cnc_export(tmp_path, paper_cfg, paper_sweep
     )
     out = tmp_path / "stage.toml"
     result = CliRunner().invoke(cli.main, ["identify", str(export), "--machine", str(machine),
-                                           "-o", str(out)])
+                                           "-o", str(out), "--model", "chain", "--masses", "4"])
     assert result.exit_code == 0, result.output + result.stderr
+    assert "model chain fixed by --model" in result.output
     stage = load_stage(out, load_machine(machine))
-    direct = identify(paper_sweep, machine_for(paper_cfg), model="auto").to_stage()
+    direct = identify(paper_sweep, machine_for(paper_cfg), model="chain", n_masses=4).to_stage()
     assert stage.motor_dead_time == pytest.approx(direct.motor_dead_time, rel=1e-6)
     assert stage.table_mass == pytest.approx(direct.table_mass, rel=1e-6)
 

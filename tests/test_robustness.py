@@ -65,3 +65,57 @@ def test_study_rejects_bad_requests() -> None:
         robustness_study(0)
     with pytest.raises(ValueError, match="unknown methods"):
         robustness_study(1, methods=("dob",))
+
+
+def test_study_robustness_command_prints_the_table_and_json(result, monkeypatch) -> None:
+    from click.testing import CliRunner
+
+    from cutforce import cli
+    from cutforce.studies import robustness
+
+    calls = []
+
+    def study(n_stages, seed, **kwargs):
+        calls.append((n_stages, seed, kwargs))
+        return result
+
+    monkeypatch.setattr(robustness, "robustness_study", study)
+    runner = CliRunner()
+    out = runner.invoke(cli.main, ["study", "robustness", "--stages", "3", "--seed", "7",
+                                   "--first", "2", "--duration", "0.2", "--fractional-delay",
+                                   "--json"])
+    assert out.exit_code == 0, out.output + out.stderr
+    (n, seed, kwargs) = calls[0]
+    assert (n, seed) == (3, 7)
+    assert kwargs["first_member"] == 2
+    assert kwargs["cut_duration"] == 0.2
+    assert kwargs["fractional_delay"] is True
+    data = json.loads(out.stdout)
+    assert len(data["cases"]) == len(result.records)
+    assert data["members"][0]["member"] == "family-0-2"
+    summary = data["summary"]
+    assert summary["targets"] == pytest.approx(result.targets())
+    assert summary["ratio"]["medob"]["median"] == pytest.approx(
+        result.ratio_distribution("medob")["median"])
+    assert summary["coverage_2sigma"]["all"] == pytest.approx(result.coverage()["all"])
+
+    table = runner.invoke(cli.main, ["study", "robustness", "--stages", "1"])
+    assert table.exit_code == 0, table.output + table.stderr
+    assert calls[-1][0] == 1
+    assert calls[-1][2]["fractional_delay"] is False
+    assert "identified / reference" in table.stdout
+    assert "targets (issue 11)" in table.stdout
+    for r in result.records:
+        assert f"{r.error_identified:.2f} / {r.error_reference:.2f}" in table.stdout
+    median = result.ratio_distribution("medob")["median"]
+    assert f"{median:.2f}" in table.stdout
+
+
+def test_study_robustness_command_refuses_bad_options() -> None:
+    from click.testing import CliRunner
+
+    from cutforce import cli
+
+    out = CliRunner().invoke(cli.main, ["study", "robustness", "--stages", "0"])
+    assert out.exit_code == 2
+    assert "--stages" in out.stderr

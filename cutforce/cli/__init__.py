@@ -39,7 +39,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "simulate": ("cutforce.cli.simulate:simulate",
                  "Simulate a test on a preset stage and write the trace."),
     "study": ("cutforce.cli.study:study",
-              "Run an end-to-end study on a simulator preset (paper Figs. 4 and 19)."),
+              "Run an end-to-end study on the virtual stage (paper Figs. 4 and 19, stage"
+              " family)."),
 }
 """Command name → (``"module:attribute"`` of the click command, first line of its help)."""
 

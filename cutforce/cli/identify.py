@@ -1,4 +1,10 @@
-"""``cutforce identify``: sweep trace + machine file → stage file (+ Bode plot).
+"""``cutforce identify``: sweep trace + machine file → stage file (+ Bode plot) and a verdict.
+
+By default (``--model auto``) the model is chosen by its error on held-out bins of the sweep
+(:func:`~cutforce.identification.select.identify_stage`), the lumped values carry their
+total uncertainty (statistical and model structure) and the command prints the verdict
+(:func:`~cutforce.identification.verdict.verdict`): the residual per octave band, the model
+chosen and why, and warnings. ``--model dual`` or ``chain`` fits that model only.
 
 Exit codes follow :mod:`cutforce.cli`: 0 on success, 1 when identification fails (one
 ``error: ...`` line on stderr), 2 on usage errors.
@@ -14,14 +20,18 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from cutforce.cli.common import fail_on_error, resample_option, stderr
+from cutforce.cli.common import fail_on_error, numbers_option, resample_option, stderr
 from cutforce.estimation import read_trace
 from cutforce.identification import DEFAULT_COHERENCE_THRESHOLD, FitResult, save_stage
 from cutforce.identification import identify as run_identification
 from cutforce.identification.result import unit_of
+from cutforce.identification.select import Identification, identify_stage
+from cutforce.identification.stage_file import save_identification
+from cutforce.identification.uncertainty import LUMPED
+from cutforce.identification.verdict import Verdict, verdict
 from cutforce.machine import load_machine
 
-__all__ = ["identify", "summary_tables"]
+__all__ = ["identify", "selection_table", "summary_tables", "verdict_table"]
 
 # display units at the edge: dead times in ms, everything else SI
 _DISPLAY = {"s": ("ms", 1e3)}
@@ -108,6 +118,89 @@ def summary_tables(result: FitResult, title: str = "") -> list[Table]:
     return [params, modes, bands]
 
 
+def selection_table(ident: Identification) -> Table:
+    """Rich table: the lumped values with statistical, model-structure and total 1σ.
+
+    Parameters
+    ----------
+    ident : Identification
+        From :func:`~cutforce.identification.select.identify_stage`.
+
+    Returns
+    -------
+    rich.table.Table
+    """
+    rho_a = ident.correlation("lag_time_constant", "motor_dead_time")
+    rho_b = ident.correlation("lag_time_constant", "table_dead_time")
+    table = Table(
+        title="what the observers get (lumped), with the total uncertainty",
+        caption=(
+            "σ: one standard deviation; statistical from the fit, structure from the"
+            " equivalent models and the band refits; total = both (root sum of squares);"
+            f" correlation of the extra lag τ with T_a {rho_a:+.2f}, with T_b {rho_b:+.2f}"
+        ),
+    )
+    for name, justify in (("quantity", "left"), ("value", "right"), ("σ stat.", "right"),
+                          ("σ structure", "right"), ("σ total", "right"), ("rel.", "right"),
+                          ("unit", "left")):
+        table.add_column(name, justify=justify)  # type: ignore[arg-type]
+    units = {"motor_inertia": "kg·m²", "table_mass": "kg", "rigid_mass": "kg",
+             "lag_time_constant": "s", "motor_dead_time": "s", "table_dead_time": "s"}
+    labels = {"motor_inertia": "J_r", "table_mass": "M_t", "rigid_mass": "M_t + J_r/R²",
+              "lag_time_constant": "τ (extra lag)", "motor_dead_time": "T_a",
+              "table_dead_time": "T_b"}
+    for name in LUMPED:
+        value, total, unit = ident.lumped[name], ident.uncertainties[name], units[name]
+        shown, factor = _DISPLAY.get(unit, (unit, 1.0))
+        rel = f"{100.0 * total / abs(value):.2g} %" if value else ""
+        table.add_row(labels[name], f"{value * factor:.5g}",
+                      f"{ident.statistical[name] * factor:.2g}",
+                      f"{ident.structural[name] * factor:.2g}", f"{total * factor:.2g}", rel,
+                      shown)
+    return table
+
+
+def verdict_table(result: Verdict) -> Table:
+    """Rich table: the candidate models with their validation error, the chosen one marked.
+
+    Parameters
+    ----------
+    result : Verdict
+        The verdict.
+
+    Returns
+    -------
+    rich.table.Table
+    """
+    table = Table(title="model selection (error on held-out bins of the sweep)",
+                  caption=f"chosen: {escape(result.model)} — {escape(result.reason)}")
+    for name, justify in (("candidate", "left"), ("validation error", "right"),
+                          ("", "left")):
+        table.add_column(name, justify=justify)  # type: ignore[arg-type]
+    for label, error, plausible in result.candidates:
+        mark = "chosen" if label == result.model else ("" if plausible else "implausible")
+        table.add_row(escape(label), f"{error:.4g}", mark)
+    return table
+
+
+def _print_verdict(console: Console, result: Verdict) -> None:
+    """Print the verdict: residual per octave, the model and why, the warnings."""
+    console.print(verdict_table(result))
+    bands = Table(title="verdict: residual per octave (RMS)")
+    for name in ("band [Hz]", "a_t/F_m [dB]", "[deg]", "R·α_m/F_m [dB]", "[deg]"):
+        bands.add_column(name, justify="right")
+    for k, b in enumerate(result.bands):
+        label = "all" if k == len(result.bands) - 1 else f"{b.f_low:.4g}–{b.f_high:.4g}"
+        bands.add_row(label, f"{b.table_db:.2f}", f"{b.table_deg:.1f}", f"{b.motor_db:.2f}",
+                      f"{b.motor_deg:.1f}")
+    console.print(bands)
+    console.print(f"verdict: model {escape(result.model)} — {escape(result.reason)}")
+    if not result.warnings:
+        console.print("verdict: no warnings")
+    for w in result.warnings:
+        console.print(f"[yellow]{escape(f'warning [{w.code}]')}[/]: {escape(w.message)}")
+
+
 @click.command("identify")
 @click.argument("sweep", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--machine", "machine_path", required=True,
@@ -118,10 +211,16 @@ def summary_tables(result: FitResult, title: str = "") -> list[Table]:
 @click.option("--plot", "plot_path", type=click.Path(dir_okay=False, path_type=Path),
               help="Also draw measured vs fitted FRFs (e.g. fit.png).")
 @click.option("--model", type=click.Choice(["auto", "dual", "chain"]), default="auto",
-              show_default=True, help="Dual-inertia model, N-mass chain, or auto: a chain"
-              " with as many modes as the sweep shows (dual-inertia if it shows one).")
+              show_default=True, help="auto: the candidate models (dual-inertia, 2-5 mass"
+              " chains, higher modes as factors, lag forms) fitted without held-out bins,"
+              " the one with the lowest error on them chosen, with a verdict; dual or chain:"
+              " fit that model only.")
 @click.option("--masses", "n_masses", type=click.IntRange(min=2),
-              help="Number of masses of the chain (default 3).")
+              help="Number of masses of the chain with --model chain (default: as many modes"
+              " as the sweep shows).")
+@click.option("--tooth-pass", "tooth_pass", callback=numbers_option("tooth-pass frequency"),
+              help="Expected tooth-pass frequencies [Hz] (spindle speed × flutes / 60),"
+              " comma-separated: the verdict warns of resonances near their range.")
 @click.option("--coherence", "coherence_threshold", type=click.FloatRange(0.0, 1.0,
               min_open=True, max_open=True), default=DEFAULT_COHERENCE_THRESHOLD,
               show_default=True, help="Minimum coherence of the usable band.")
@@ -134,6 +233,7 @@ def identify(
     model: str,
     n_masses: int | None,
     coherence_threshold: float,
+    tooth_pass: list[float] | None,
     resample: str | None,
 ) -> None:
     """Identify the stage from a swept-sine SWEEP trace.
@@ -143,24 +243,44 @@ def identify(
 
     Estimates a_t/F_m and R·α_m/F_m, fits the model with the current-response lag and
     the dead times, prints the parameters and writes the stage file the observers load.
+    With --model auto (the default) the model is chosen by validation on held-out bins and
+    a verdict follows: the residual per octave band, the model chosen and why, warnings.
     """
     with fail_on_error():
-        if model != "chain" and n_masses not in (None, 2):
-            raise ValueError(f"--masses {n_masses} needs --model chain")
+        if n_masses is not None and (model == "auto" or (model == "dual" and n_masses != 2)):
+            raise ValueError(f"--masses {n_masses} needs --model chain (auto chooses the"
+                             " number of masses by validation)")
         machine = load_machine(machine_path)
         # a sweep needs no reference force: a mapped dynamometer column may be absent
         trace = read_trace(sweep, machine, reference=False, resample=resample)
-        result = run_identification(
-            trace, machine, model=model, n_masses=n_masses,
-            coherence_threshold=coherence_threshold,
-        )
-        path = save_stage(
-            result, output, source=f"identified from {sweep.name} ({model} model)",
-            sweep=str(sweep), machine=str(machine_path),
-        )
         console = Console()
-        for table in summary_tables(result, f"{sweep} → {path}"):
-            console.print(table)
+        if model == "auto":
+            ident = identify_stage(trace, machine, coherence_threshold=coherence_threshold)
+            result = ident.fit
+            judged = verdict(ident, None if tooth_pass is None
+                             else (min(tooth_pass), max(tooth_pass)))
+            path = save_identification(
+                ident, output, verdict=judged,
+                source=f"identified from {sweep.name} ({ident.fit.spec.label()}, chosen by"
+                " validation)", sweep=str(sweep), machine=str(machine_path),
+            )
+            for table in summary_tables(result, f"{sweep} → {path}")[:2]:
+                console.print(table)  # the residual per band is the verdict's
+            console.print(selection_table(ident))
+            _print_verdict(console, judged)
+        else:
+            result = run_identification(
+                trace, machine, model=model, n_masses=n_masses,
+                coherence_threshold=coherence_threshold,
+            )
+            path = save_stage(
+                result, output, source=f"identified from {sweep.name} ({model} model)",
+                sweep=str(sweep), machine=str(machine_path),
+            )
+            for table in summary_tables(result, f"{sweep} → {path}"):
+                console.print(table)
+            console.print(f"verdict: model {model} fixed by --model (no selection by"
+                          " validation); the residual per band is above")
         if not result.success:
             stderr().print(f"warning: the optimizer did not converge: {result.message}")
         if plot_path is not None:

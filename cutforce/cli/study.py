@@ -1,20 +1,31 @@
-"""``cutforce study bandwidth|spindle-sweep``: run a study, print a rich table or JSON.
+"""``cutforce study bandwidth|spindle-sweep|robustness``: run a study, print a table or JSON.
 
 ``--json`` prints one JSON array with one object per case, one case per line (method and
-frequency, or spindle speed, method and lag setting, plus the figures); otherwise a rich
-table goes to stdout. Progress goes to stderr.
+frequency, or spindle speed, method and lag setting, plus the figures); ``robustness``
+prints one JSON object with ``cases``, ``members`` and ``summary``. Otherwise rich tables go
+to stdout. Progress goes to stderr.
 """
 
 from __future__ import annotations
 
+import json
 import math
+from typing import TYPE_CHECKING, Any
 
 import click
+import numpy as np
 from rich import box
 from rich.console import Console
 from rich.table import Table
 
-from cutforce.cli.common import TraceProgress, dump_records, fail_on_error, numbers_option
+from cutforce.cli.common import (
+    TraceProgress,
+    _jsonable,
+    dump_records,
+    fail_on_error,
+    numbers_option,
+    stderr,
+)
 from cutforce.estimation import SpindleSweepResult
 from cutforce.studies import (
     DEFAULT_SPINDLE_SPEEDS,
@@ -26,7 +37,11 @@ from cutforce.studies import (
     spindle_sweep_study,
 )
 
-__all__ = ["bandwidth_table", "spindle_sweep_table", "study"]
+if TYPE_CHECKING:
+    from cutforce.studies.robustness import RobustnessResult
+
+__all__ = ["bandwidth_table", "robustness_summary", "robustness_tables", "spindle_sweep_table",
+           "study"]
 
 
 def _cell(db: float, deg: float) -> str:
@@ -150,7 +165,7 @@ STAGE_OPTION = click.option(
 
 @click.group("study")
 def study() -> None:
-    """Run an end-to-end study on a simulator preset (paper Figs. 4 and 19)."""
+    """Run an end-to-end study on the virtual stage (paper Figs. 4 and 19, stage family)."""
 
 
 @study.command("bandwidth")
@@ -264,3 +279,174 @@ def spindle_sweep_command(
             click.echo(dump_records(result.to_records()))
         else:
             Console().print(spindle_sweep_table(result))
+
+
+def robustness_summary(result: RobustnessResult) -> dict[str, Any]:
+    """Return the study's summary: ratio distributions, coverage, targets, failures.
+
+    Parameters
+    ----------
+    result : RobustnessResult
+        Study result.
+
+    Returns
+    -------
+    dict
+        ``ratio`` (per method: min, q10, median, q90, max of identified/reference),
+        ``error_median`` (per method and side [N]), ``coverage_2sigma`` (per lumped quantity
+        and ``all``), ``fallbacks`` (Kalman cases that ran MEDOB), ``targets``
+        (:meth:`~cutforce.studies.robustness.RobustnessResult.targets`), ``failures``,
+        ``members``, ``elapsed`` [s].
+    """
+    methods = sorted({r.method for r in result.records})
+    return {
+        "members": len(result.members),
+        "cases": len(result.records),
+        "seed": result.seed,
+        "cut_duration": result.cut_duration,
+        "fractional_delay": result.fractional_delay,
+        "ratio": {m: result.ratio_distribution(m) for m in methods},
+        "error_median": {m: {w: float(np.median(result.errors(m, w)))
+                             for w in ("identified", "reference")} for m in methods},
+        "coverage_2sigma": result.coverage(),
+        "fallbacks": sum(1 for r in result.records
+                         if r.method == "kalman" and r.estimator != "kalman"),
+        "targets": result.targets(),
+        "failures": list(result.failures),
+        "elapsed": result.elapsed,
+    }
+
+
+def robustness_tables(result: RobustnessResult) -> list[Table]:
+    """Tabulate a robustness study: per member and speed, and the ratio distribution.
+
+    Parameters
+    ----------
+    result : RobustnessResult
+        Study result.
+
+    Returns
+    -------
+    list of rich.table.Table
+        The cases (error std identified / reference per method), then the distribution of
+        identified/reference, the 2σ coverage and the targets.
+    """
+    methods = [m for m in ("medob", "kalman") if any(r.method == m for r in result.records)]
+    cases = Table(
+        title=f"stage family {result.seed}: error std [N], identified / reference",
+        box=box.SIMPLE_HEAD, pad_edge=False, padding=(0, 1), collapse_padding=True,
+        caption=(
+            "reference: the same estimator given the member's true lumped parameters, lag"
+            " and dead times (study only); kalman→medob: the Kalman case fell back to MEDOB"
+            f"; cut {result.cut_duration:g} s; fractional delay"
+            f" {'on' if result.fractional_delay else 'off'}; {result.elapsed:.0f} s"
+        ),
+    )
+    for name in ("member", "f1\nHz", "speed", "f_tp\nHz"):
+        cases.add_column(name, justify="right", no_wrap=True)
+    for m in methods:
+        cases.add_column(f"{m}\nident / ref", justify="right", no_wrap=True)
+    by_case: dict[tuple[str, float], dict[str, Any]] = {}
+    for r in result.records:
+        by_case.setdefault((r.member, r.spindle_speed), {})[r.method] = r
+    for (member, _), recs in by_case.items():
+        first = next(iter(recs.values()))
+        row = [member.removeprefix("family-"), f"{first.first_resonance:.0f}", first.speed_label,
+               f"{first.tooth_pass_frequency:.0f}"]
+        for m in methods:
+            r = recs.get(m)
+            if r is None:
+                row.append("-")
+                continue
+            used = "" if r.estimator == r.method else f" ({r.method}→{r.estimator})"
+            row.append(f"{r.error_identified:.2f} / {r.error_reference:.2f}{used}")
+        cases.add_row(*row)
+
+    summary = robustness_summary(result)
+    dist = Table(title="identified / reference", box=box.SIMPLE_HEAD, pad_edge=False)
+    for name in ("method", "min", "10 %", "median", "90 %", "max", "median error [N]"):
+        dist.add_column(name, justify="right")
+    for m in methods:
+        q = summary["ratio"][m]
+        e = summary["error_median"][m]
+        dist.add_row(m, *(f"{q[k]:.2f}" for k in ("min", "q10", "median", "q90", "max")),
+                     f"{e['identified']:.2f} / {e['reference']:.2f}")
+
+    t = summary["targets"]
+    cov = summary["coverage_2sigma"]
+    targets = Table(title="targets (issue 11)", box=box.SIMPLE_HEAD, pad_edge=False)
+    for name in ("target", "measured", "met"):
+        targets.add_column(name)
+    rows = [
+        ("MEDOB median identified/reference ≤ 1.2", f"{t['medob_ratio_median']:.2f}",
+         t["medob_median_met"]),
+        ("MEDOB every case ≤ 1.5× (or +0.3 N where ref < 0.6 N)",
+         f"{100 * t['medob_cases_within']:.0f} % of cases; max ratio {t['medob_ratio_max']:.2f}",
+         t["medob_worst_met"]),
+        ("Kalman never worse than MEDOB by > 0.2 N",
+         f"max {t['kalman_minus_medob_max']:+.2f} N", t["kalman_never_worse_met"]),
+        ("Kalman better than MEDOB in the median",
+         f"{summary['error_median'].get('kalman', {}).get('identified', math.nan):.2f} vs"
+         f" {summary['error_median']['medob']['identified']:.2f} N",
+         t["kalman_better_median_met"]),
+        ("true lumped value within 2σ for ≥ 90 %",
+         f"{100 * cov['all']:.0f} % ("
+         + ", ".join(f"{k} {100 * v:.0f} %" for k, v in cov.items() if k != "all") + ")",
+         t["coverage_met"]),
+    ]
+    for name, measured, met in rows:
+        targets.add_row(name, measured, "yes" if met else "[red]no[/]")
+    return [cases, dist, targets]
+
+
+@study.command("robustness")
+@click.option("--stages", "n_stages", type=click.IntRange(min=1), default=30, show_default=True,
+              help="Members of the stage family (family-<seed>-0 ...).")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Family seed, and base seed of every simulated run.")
+@click.option("--first", "first_member", type=click.IntRange(min=0), default=0,
+              show_default=True, help="Index of the first member.")
+@click.option("--duration", type=click.FloatRange(min=0.0, min_open=True),
+              help="Full-engagement time per idling run and cut [s] (default 0.4).")
+@click.option("--fractional-delay/--whole-samples", default=False, show_default=True,
+              help="Dead times as fractional delays (Lagrange) or rounded to whole samples,"
+              " in every estimator alike.")
+@click.option("--json", "as_json", is_flag=True,
+              help="Print one JSON object: cases, members and summary.")
+def robustness_command(
+    n_stages: int,
+    seed: int,
+    first_member: int,
+    duration: float | None,
+    fractional_delay: bool,
+    as_json: bool,
+) -> None:
+    """Rate identified against true-parameter MEDOB and Kalman on a stage family.
+
+    Per member: simulated sweep → identify (model chosen by validation) → five idling runs
+    → friction map → the cuts at four spindle speeds (tooth pass below, near, at and above
+    the first resonance), each estimator also run with the member's true lumped
+    parameters, lag and dead times (the reference, computed here only). Member K reruns
+    alone with --stages 1 --first K; its preset is family-SEED-K (cutforce simulate
+    --preset family-SEED-K).
+    """
+    from cutforce.studies.robustness import DEFAULT_CUT_DURATION, robustness_study
+
+    with fail_on_error():
+        with TraceProgress(Console(stderr=True), "robustness study") as progress:
+            result = robustness_study(
+                n_stages, seed, first_member=first_member,
+                cut_duration=DEFAULT_CUT_DURATION if duration is None else duration,
+                fractional_delay=fractional_delay, progress=progress,
+            )
+        for failure in result.failures:
+            stderr().print(f"warning: member failed: {failure}", soft_wrap=True, markup=False)
+        if as_json:
+            out = {"cases": result.to_records(),
+                   "members": [m.to_dict() for m in result.members],
+                   "summary": robustness_summary(result)}
+            click.echo(json.dumps(_jsonable(out), allow_nan=False))
+        else:
+            console = Console()
+            for table in robustness_tables(result):
+                console.print(table)
