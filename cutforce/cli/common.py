@@ -34,6 +34,7 @@ __all__ = [
     "TraceProgress",
     "check_trace_suffix",
     "command_line",
+    "dump_json",
     "dump_records",
     "error_line",
     "fail_on_error",
@@ -202,6 +203,11 @@ def _jsonable(value: Any) -> Any:
     if isinstance(value, float) and not math.isfinite(value):
         return None
     return value
+
+
+def dump_json(value: Any) -> str:
+    """Return ``value`` as one line of JSON, NaN and inf as null (numpy scalars as numbers)."""
+    return json.dumps(_jsonable(value), allow_nan=False)
 
 
 def dump_records(records: list[dict[str, Any]]) -> str:

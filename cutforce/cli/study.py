@@ -8,7 +8,6 @@ to stdout. Progress goes to stderr.
 
 from __future__ import annotations
 
-import json
 import math
 from typing import TYPE_CHECKING, Any
 
@@ -20,7 +19,7 @@ from rich.table import Table
 
 from cutforce.cli.common import (
     TraceProgress,
-    _jsonable,
+    dump_json,
     dump_records,
     fail_on_error,
     numbers_option,
@@ -445,7 +444,7 @@ def robustness_command(
             out = {"cases": result.to_records(),
                    "members": [m.to_dict() for m in result.members],
                    "summary": robustness_summary(result)}
-            click.echo(json.dumps(_jsonable(out), allow_nan=False))
+            click.echo(dump_json(out))
         else:
             console = Console()
             for table in robustness_tables(result):
