@@ -22,6 +22,7 @@ import numba
 import numpy as np
 
 from cutforce.simulation.milling import feed_force
+from cutforce.simulation.process_force import process_force
 
 # indices into the scalar state vector
 S_INTEG, S_DOB, S_THETA_PREV, S_ICMD, S_INOISE, S_FRANDOM, S_RIPPLE, S_STEP, S_FLOAD = range(9)
@@ -101,9 +102,19 @@ def load_force(
     sine_on: bool,
     sine: np.ndarray,
 ) -> float:
-    """Return the load force F_l [N] at time ``t`` with the load element at ``x_load``."""
+    """Return the load force F_l [N] at time ``t`` with the load element at ``x_load``.
+
+    ``cut_geometry[0]``: 0 no cut, 1 the tabulated milling force of the ``cut`` scenario
+    (``cut_params``, ``cut_table`` from :mod:`cutforce.simulation.milling`), 2 a process run
+    (``cut_params`` and ``cut_table`` are the parameters and the state of
+    :func:`~cutforce.simulation.process_force.process_force`, called once per step).
+    """
     f = 0.0
-    if cut_on:
+    if cut_on and cut_geometry[0] > 1.5:
+        # process run (cutforce.simulation.process_run): cut_params are the packed plan and
+        # cut_table the process kernel's state
+        f = process_force(t, x_load, cut_params, cut_table)
+    elif cut_on:
         direction = cut_geometry[6]
         center = direction * (x_load - cut_geometry[3]) - cut_geometry[5]
         phi = cut_geometry[2] + cut_geometry[1] * t

@@ -4,6 +4,11 @@
 trajectory, the friction of the run and the milling conditions from a :class:`StageConfig`,
 runs the numba loop of :mod:`cutforce.simulation.engine` and returns a :class:`Trace` holding
 what the machine logs, plus the dynamometer channel and (kept apart) the true force.
+
+Process runs (:mod:`cutforce.simulation.scenarios`: tool events, wear, chatter and the
+legitimate process changes, or any :class:`~cutforce.simulation.process.ProcessPlan` given as
+``process=``) take their trajectory and force from :mod:`cutforce.simulation.process_run`;
+the ``cut`` and ``idle`` scenarios without a plan are unchanged.
 """
 
 from __future__ import annotations
@@ -11,9 +16,9 @@ from __future__ import annotations
 import functools
 import json
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import scipy.signal
@@ -22,6 +27,9 @@ from cutforce.models.statespace import StateSpace
 from cutforce.simulation import engine
 from cutforce.simulation.config import DriveConfig, PlantConfig, StageConfig, load_preset
 from cutforce.simulation.milling import MillingConditions, tabulate
+from cutforce.simulation.process import ProcessPlan
+from cutforce.simulation.process_run import prepare_process_run, process_truth
+from cutforce.simulation.scenarios import PROCESS_SCENARIOS, scenario_plan
 from cutforce.trace import Trace, TraceMeta
 
 Scenario = Literal["sweep", "idle", "cut", "sine-load"]
@@ -241,6 +249,30 @@ def _control_rate_noise(config: StageConfig, n_ticks: int, rng: np.random.Genera
     return out
 
 
+def _process_plan(
+    config: StageConfig,
+    scenario: str,
+    spindle_speed: float | None,
+    process: ProcessPlan | None,
+    params: Mapping[str, Any] | None,
+) -> ProcessPlan | None:
+    """Return the plan of a process run, or None for the classic scenarios."""
+    if scenario in PROCESS_SCENARIOS:
+        if process is not None:
+            raise ValueError(f"scenario {scenario!r} builds its own plan: do not pass process=")
+        if spindle_speed is None or not spindle_speed > 0:
+            raise ValueError(f"scenario {scenario!r} needs a positive spindle speed [min^-1]")
+        return scenario_plan(config, scenario, spindle_speed, params)
+    if params:
+        raise ValueError(f"scenario {scenario!r} takes no scenario_params")
+    if process is not None:
+        if scenario not in ("cut", "idle"):
+            raise ValueError(f"process= goes with scenario 'cut' or 'idle', not {scenario!r}")
+        if spindle_speed is None or not spindle_speed > 0:
+            raise ValueError(f"scenario {scenario!r} needs a positive spindle speed [min^-1]")
+    return process
+
+
 def simulate(
     config: StageConfig | str,
     scenario: Scenario,
@@ -251,6 +283,8 @@ def simulate(
     seed: int = 0,
     sine_frequency: float | None = None,
     sine_amplitude: float = 10.0,
+    process: ProcessPlan | None = None,
+    scenario_params: Mapping[str, Any] | None = None,
     progress: Callable[[float], None] | None = None,
 ) -> Trace:
     """Run one test on the virtual stage and return its logged trace.
@@ -259,11 +293,12 @@ def simulate(
     ----------
     config : StageConfig or str
         A preset or its name.
-    scenario : {"sweep", "idle", "cut", "sine-load"}
+    scenario : str
         ``sweep``: swept-sine velocity command, position loop open. ``idle``: the cutting
         trajectory for ``spindle_speed`` without cutting. ``cut``: the same with the tool
         cutting. ``sine-load``: a sinusoidal load force, on the table held still, or with
-        ``spindle_speed`` during the constant feed of the idling trajectory.
+        ``spindle_speed`` during the constant feed of the idling trajectory. Or a process
+        scenario of :data:`~cutforce.simulation.scenarios.PROCESS_SCENARIOS` (a cut).
     spindle_speed : float, optional
         [min^-1]; required for ``idle`` and ``cut`` (sets the feed rate f_z·z·n); optional
         for ``sine-load``.
@@ -277,6 +312,11 @@ def simulate(
         [Hz], required for ``sine-load``.
     sine_amplitude : float
         [N] for ``sine-load``.
+    process : ProcessPlan, optional
+        With ``cut``: cut this program; with ``idle``: run its trajectory without cutting.
+    scenario_params : mapping, optional
+        Parameters of a process scenario
+        (:func:`~cutforce.simulation.scenarios.scenario_parameters`).
     progress : callable, optional
         Called with the completed fraction (0..1) after each chunk.
 
@@ -286,8 +326,12 @@ def simulate(
         ``force_measured`` (dynamometer) and ``force_true`` for all but the sweep.
     """
     cfg = load_preset(config) if isinstance(config, str) else config
-    if scenario not in SCENARIOS:
-        raise ValueError(f"unknown scenario {scenario!r} (choose from {', '.join(SCENARIOS)})")
+    known = SCENARIOS + PROCESS_SCENARIOS
+    if scenario not in known:
+        raise ValueError(f"unknown scenario {scenario!r} (choose from {', '.join(known)})")
+    if scenario in PROCESS_SCENARIOS and duration is not None:
+        scenario_params = {"duration": duration, **(scenario_params or {})}
+    plan = _process_plan(cfg, scenario, spindle_speed, process, scenario_params)
     if run < 1:
         raise ValueError(f"run must be >= 1, got {run}")
     timing = cfg.timing
@@ -296,10 +340,12 @@ def simulate(
     log_div = round(timing.sample_period / h)
     rng = np.random.default_rng(np.random.SeedSequence([seed, run]))
 
-    cutting = scenario == "cut"
+    cutting = scenario == "cut" or scenario in PROCESS_SCENARIOS
     bsf_on = cfg.controller.bsf_low > 0 and not (scenario == "sweep" and not cfg.sweep.bsf)
     extra: dict = {}
-    if scenario in ("idle", "cut"):
+    if plan is not None:
+        ref = None  # from the plan, below
+    elif scenario in ("idle", "cut"):
         if spindle_speed is None or not spindle_speed > 0:
             raise ValueError(f"scenario {scenario!r} needs a positive spindle speed [min^-1]")
         full = cfg.trajectory.cut_duration if duration is None else duration
@@ -321,6 +367,16 @@ def simulate(
         extra.update(
             sine_frequency=sine_frequency, sine_amplitude=sine_amplitude, load_window=window
         )
+    # the spindle phase has a stream of its own: an idle run and a cut with the same seed
+    # and run index then share every other random draw (friction, noise)
+    spindle_phase = np.random.default_rng([seed, run, 1]).uniform(0.0, 2.0 * math.pi)
+    prun = None
+    if plan is not None:
+        prun = prepare_process_run(
+            cfg, plan, spindle_speed, cutting=cutting, spindle_phase=spindle_phase
+        )
+        traj = prun.trajectory
+        ref = _Reference(traj.position, traj.velocity, True, traj.duration, {})
     extra.update(ref.extra)
 
     ad, bd = _discrete_plant(
@@ -360,14 +416,14 @@ def simulate(
         sos = np.array([[1.0, 0.0, 0.0, 1.0, 0.0, 0.0]])
     sos_z = np.zeros((sos.shape[0], 2))
 
-    milling = _milling(cfg)
-    cut_params = milling.to_array()
-    cut_table = tabulate(milling) if cutting else np.zeros(2)
-    cut_geometry = np.zeros(7)
-    # the spindle phase has a stream of its own: an idle run and a cut with the same seed
-    # and run index then share every other random draw (friction, noise)
-    spindle_phase = np.random.default_rng([seed, run, 1]).uniform(0.0, 2.0 * math.pi)
-    if cutting:
+    if prun is not None:
+        cut_params, cut_table, cut_geometry = prun.params, prun.state, prun.geometry
+    else:
+        milling = _milling(cfg)
+        cut_params = milling.to_array()
+        cut_table = tabulate(milling) if cutting else np.zeros(2)
+        cut_geometry = np.zeros(7)
+    if cutting and prun is None:
         cut_geometry[:] = [
             1.0,
             2.0 * math.pi * spindle_speed / 60.0,
@@ -446,12 +502,17 @@ def simulate(
 
     current, motor, table, force = out
     moving = scenario != "sweep" and spindle_speed is not None
+    if prun is not None:
+        extra.update(process_truth(prun, cutting=cutting))
+    feed = prun.feed_rate if prun is not None else None
+    if moving and feed is None:
+        feed = float(extra["direction"] * feed_rate(cfg, spindle_speed))
     meta = TraceMeta(
         sample_period=timing.sample_period,
         preset=cfg.name,
         scenario=scenario,
         spindle_speed=spindle_speed if moving else None,
-        feed_rate=float(extra["direction"] * feed_rate(cfg, spindle_speed)) if moving else None,
+        feed_rate=feed,
         seed=seed,
         run=run,
         extra=extra,
