@@ -1,0 +1,88 @@
+"""Time the monitors against the estimation they sit on (target: at most +20 %).
+
+One simulated cut on the paper2016 stage (7000 min⁻¹, ``--seconds`` of full engagement) is
+estimated with MEDOB and with the Kalman observer, each with friction and lag compensation as
+the studies use them; the monitors (teeth, breakage, chipping, chatter, overload, path) then
+run on each estimate, in one batch call and in live-sized chunks. Medians of ``--repeats``
+runs, all in this process, so the baseline shares the machine's load:
+
+    python benchmarks/bench_monitoring.py [--seconds 10] [--repeats 7] [--chunk 2000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+from _common import median_time
+
+from cutforce.friction import FrictionMap
+from cutforce.monitoring import DEFAULT_CONFIG, ProcessInfo, ToolMonitor, monitor_input
+from cutforce.monitoring.spindle import check_spindle_speed
+from cutforce.observers import make_observer
+from cutforce.simulation import load_preset, nominal_stage, simulate
+from cutforce.studies.design import DEFAULT_DESIGN, catalog_machine, encoder_options
+
+SPEED = 7000.0
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=10.0)
+    parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument("--chunk", type=int, default=2000, help="live chunk [samples]")
+    args = parser.parse_args()
+
+    cfg = load_preset("paper2016")
+    stage = nominal_stage(cfg)
+    machine = catalog_machine(cfg)
+    idle = [simulate(cfg, "idle", spindle_speed=SPEED, run=k, seed=k, duration=args.seconds)
+            .without_truth() for k in range(1, 6)]  # fmt: skip
+    cut = simulate(cfg, "cut", spindle_speed=SPEED, run=6, seed=6, duration=args.seconds)
+    trace = cut.without_truth()
+    process = ProcessInfo(SPEED, cfg.cutting.flutes, force_limit=200.0)
+    n = len(trace)
+    print(f"cut at {SPEED:g} min^-1: {n} samples ({n * trace.sample_period:.1f} s)")
+    print(f"{'method':7s} {'estimate':>10s} {'monitors':>10s} {'ratio':>7s}"
+          f" {'chunked':>10s} {'ratio':>7s} {'ns/sample':>10s}")  # fmt: skip
+    for method in ("medob", "kalman"):
+        options = {**DEFAULT_DESIGN.observer_options(), **encoder_options(method, machine)}
+        fmap = FrictionMap.from_idle_runs(
+            idle, stage, discard=2, method=method, lag_compensation=True,
+            **DEFAULT_DESIGN.friction_options(), **options,
+        )  # fmt: skip
+        observer = make_observer(method, stage, friction=fmap, lag_compensation=True,
+                                 sample_period=trace.sample_period, **options)  # fmt: skip
+        estimate = observer.estimate(trace)
+        data = monitor_input(cut, estimate)
+        t_est = median_time(lambda obs=observer: obs.estimate(trace), args.repeats)
+
+        def batch(d=data, delay=estimate.delay) -> None:
+            mon = ToolMonitor(process, trace.sample_period, config=DEFAULT_CONFIG,
+                              delay=delay, keep_teeth=False)  # fmt: skip
+            mon.process(d)
+            mon.finish()
+
+        def chunked(d=data, delay=estimate.delay) -> None:
+            mon = ToolMonitor(process, trace.sample_period, delay=delay, keep_teeth=False)
+            for a in range(0, len(d), args.chunk):
+                mon.process(d.slice(a, a + args.chunk))
+            mon.finish()
+
+        batch()  # compile
+        t_mon = median_time(batch, args.repeats)
+        t_chunk = median_time(chunked, args.repeats)
+        print(f"{method:7s} {t_est * 1e3:8.1f}ms {t_mon * 1e3:8.1f}ms {t_mon / t_est:6.1%}"
+              f" {t_chunk * 1e3:8.1f}ms {t_chunk / t_est:6.1%} {t_mon / n * 1e9:10.1f}")  # fmt: skip
+    t_check = median_time(
+        lambda: check_spindle_speed(data.force, data.valid, trace.sample_period, process),
+        args.repeats,
+    )
+    print(f"spindle-speed check (once per part, batch only): {t_check * 1e3:.1f} ms"
+          f" ({t_check / n * 1e9:.1f} ns/sample)")
+    if not math.isfinite(t_check):
+        raise SystemExit(1)
+
+
+if __name__ == "__main__":
+    main()

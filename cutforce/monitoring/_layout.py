@@ -1,0 +1,43 @@
+"""Layout of the tooth monitor's numba arrays: parameters, state, outputs (no logic here).
+
+Shared by :mod:`cutforce.monitoring.teeth` (the per-sample loop and the tooth windows) and
+:mod:`cutforce.monitoring.detectors` (breakage and chipping decisions). Numba freezes these
+module-level integers as compile-time constants.
+"""
+
+# -- parameters -------------------------------------------------------------------------------
+(P_BIN_RATE, P_Z, P_M, P_A_T, P_A_P, P_A_N, P_WARM, P_ENG, P_STEADY, P_KB, P_BETA,
+ P_KAPPA, P_H, P_LATCH, P_TOOTH, P_REV, P_A_D, P_DECIM, P_LOAD) = range(19)  # fmt: skip
+N_PAR = 19
+
+# -- scalar state -----------------------------------------------------------------------------
+(S_N, S_BIN, S_SUM, S_CNT, S_BAD, S_T_START, S_X_START, S_TBINS, S_TBAD, S_SHIFT,
+ S_CHAIN, S_ENG, S_NOISE, S_NOISE_N, S_RVAR, S_RVAR_N, S_PREV_G, S_PREV_P, S_PREV_OK,
+ S_OKRUN, S_LATCH, S_D_T, S_LAST_X, S_LAST_T, S_TPL_N, S_ALIGNED, S_TRMS, S_DIR,
+ S_RUN, S_LAST_BAD, S_DVAR, S_DVAR_N, S_PTR, S_DPTR, S_PAT_N, S_YVAR, S_YVAR_N, S_NEG_N,
+ S_REV_T, S_GATE, S_GATE_N, S_SETTLED, S_SKIP) = range(43)  # fmt: skip
+N_STATE = 43
+
+# -- per-flute state --------------------------------------------------------------------------
+F_P, F_G, F_U, F_CUSUM, F_CUSUM_T, F_COUNT, F_FEED, F_REV = range(8)
+N_FLUTE = 8
+
+# -- outputs ----------------------------------------------------------------------------------
+(R_T0, R_T1, R_X, R_FEED, R_MEAN, R_PEAK, R_GAIN, R_RES, R_Z, R_LEVEL, R_NOISE, R_FLAGS,
+ R_FLUTE) = range(13)  # fmt: skip
+N_REC = 13
+FLAG_STEADY, FLAG_ENGAGED, FLAG_ARMED = 1, 2, 4
+(E_KIND, E_TIME, E_DETECT, E_VALUE, E_THRESHOLD, E_FLUTE, E_RELATIVE, E_SIGMA) = range(8)
+N_EV = 8
+KIND_BREAKAGE, KIND_CHIPPING = 1.0, 2.0
+#: Revolutions over which the load must hold still for the chipping CUSUM to run ...
+LOAD_REVOLUTIONS = 4
+#: ... and revolutions of steady load before it does (the pattern settles after a change).
+SETTLE_REVOLUTIONS = 16
+#: A new tooth boundary must jump this much more than the present one before windows move.
+ALIGN_MARGIN = 1.3
+#: Revolutions whose tooth-period sums, averaged, are the breakage statistic's reference.
+REFERENCE_REVOLUTIONS = 3
+#: The breakage statistic is evaluated every this many samples (0.4 ms at 20 kHz).
+BREAKAGE_DECIMATION = 8
+

@@ -1,0 +1,301 @@
+r"""Chatter: vibration that is not periodic with the spindle (numba front end, streaming).
+
+Comb
+----
+A stable cut repeats every revolution, so ``c(t) = F(t) − F(t − T_rev)`` (``T_rev = 60/n``,
+linear interpolation between samples) removes the spindle frequency and all its harmonics —
+tooth pass, runout and the forced tool vibration with them. What is left is the estimator's
+noise and, when the cut chatters, the regenerative vibration near the tool mode, at a
+frequency that is no spindle harmonic. ``c`` is band-limited to ``chatter_band``
+(2nd-order Butterworth band-pass, SOS) and its mean square taken over each hop
+(``chatter_hop``).
+
+Decision
+--------
+Hops whose energy stays below ``chatter_ratio`` times the running stable level update that
+level (the first ten valid hops set it: the air-feed before the cut, or the cut's start). A
+hop above it is a candidate: the last ``chatter_window`` band-limited comb samples are kept
+and their spectrum (Hann window, 4× zero padding) must show a peak ``chatter_peak`` times
+the band's median level — chatter is narrow-band, noise and transients are not. Chatter is
+declared after ``chatter_hops`` consecutive such hops; its time is the start of the first,
+its frequency the peak's (parabolic interpolation on the log spectrum).
+
+Cross-check
+-----------
+The once-per-revolution indicator ``var(c)/(2·var(F))`` over the hop (unfiltered comb against
+the force's own variance: about 0 for a cut that repeats every revolution, about 1 for one
+that does not) goes with every event, with the stable level it had before.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numba
+import numpy as np
+import scipy.signal
+from numpy.typing import NDArray
+
+from cutforce.monitoring.config import MonitorConfig, ProcessInfo
+from cutforce.monitoring.events import MonitorEvent
+
+__all__ = ["ChatterMonitor"]
+
+# scalar state
+(S_N, S_PTR, S_HOP_N, S_HOP_E, S_HOP_C, S_HOP_F, S_HOP_FF, S_HOP_BAD, S_HOP_T0, S_SETTLE,
+ S_BASE, S_BASE_N, S_LAST_BAD, S_SNAP) = range(14)  # fmt: skip
+N_STATE = 14
+# hop records
+H_T0, H_T1, H_ENERGY, H_BASE, H_OPR, H_CAND, H_BAD = range(7)
+N_HOP = 7
+
+
+@numba.njit(cache=True, error_model="numpy")
+def chatter_kernel(
+    time: NDArray, force: NDArray, valid: NDArray, par: NDArray, s: NDArray,
+    ring: NDArray, sos: NDArray, zi: NDArray, snap_ring: NDArray, hops: NDArray,
+    snaps: NDArray,
+) -> tuple[int, int]:  # fmt: skip
+    """Comb, band-pass and hop energies for one chunk; returns (hops, snapshots) written.
+
+    ``par`` = [samples per revolution, hop length, chatter ratio, baseline memory [hops]].
+    """
+    lag = par[0]
+    hop = int(par[1])
+    ratio = par[2]
+    a_base = 1.0 / par[3]
+    n_ring = ring.shape[0]
+    n_snap = snap_ring.shape[0]
+    n_sec = sos.shape[0]
+    i0 = int(lag)
+    frac = lag - i0
+    n_hops = 0
+    n_snaps = 0
+    # the per-sample work in locals; the state array is read and written per hop
+    ptr = int(s[S_PTR])
+    n = s[S_N]
+    hop_n, hop_e, hop_c = s[S_HOP_N], s[S_HOP_E], s[S_HOP_C]
+    hop_f, hop_ff, hop_bad = s[S_HOP_F], s[S_HOP_FF], s[S_HOP_BAD]
+    settle, last_bad = s[S_SETTLE], s[S_LAST_BAD]
+    snap = int(s[S_SNAP])
+    for i in range(force.shape[0]):
+        f = force[i]
+        ok = valid[i]
+        if not ok:
+            last_bad = n
+        ring[ptr] = f if ok else 0.0
+        a = ptr - i0
+        if a < 0:
+            a += n_ring
+        b = a - 1 if a > 0 else n_ring - 1
+        c = 0.0
+        usable = n - last_bad > lag + 2.0  # this sample and the one a revolution ago valid
+        if usable:
+            c = f - ((1.0 - frac) * ring[a] + frac * ring[b])
+        else:
+            settle = 2.0 * hop  # the band-pass rings after a gap
+        y = c
+        for sec in range(n_sec):  # direct form II transposed
+            x = y
+            y = sos[sec, 0] * x + zi[sec, 0]
+            zi[sec, 0] = sos[sec, 1] * x - sos[sec, 4] * y + zi[sec, 1]
+            zi[sec, 1] = sos[sec, 2] * x - sos[sec, 5] * y
+        snap_ring[snap] = y
+        snap = snap + 1 if snap + 1 < n_snap else 0
+        if hop_n == 0.0:
+            s[S_HOP_T0] = time[i]
+        hop_n += 1.0
+        if usable and settle <= 0.0:
+            hop_e += y * y
+            hop_c += c * c
+            hop_f += f
+            hop_ff += f * f
+        else:
+            hop_bad = 1.0
+        if settle > 0.0:
+            settle -= 1.0
+        n += 1.0
+        ptr = ptr + 1 if ptr + 1 < n_ring else 0
+        if hop_n >= hop:
+            row = hops[n_hops]
+            row[H_T0] = s[S_HOP_T0]
+            row[H_T1] = time[i]
+            row[H_BAD] = hop_bad
+            row[H_CAND] = 0.0
+            energy = hop_e / hop
+            row[H_ENERGY] = energy
+            mean = hop_f / hop
+            var = hop_ff / hop - mean * mean
+            row[H_OPR] = (hop_c / hop) / (2.0 * var) if var > 0.0 else math.nan
+            if hop_bad == 0.0:
+                if s[S_BASE_N] < 10.0:
+                    s[S_BASE] += (energy - s[S_BASE]) / (s[S_BASE_N] + 1.0)
+                    s[S_BASE_N] += 1.0
+                elif energy > ratio * s[S_BASE]:
+                    row[H_CAND] = 1.0
+                    for q in range(n_snap):  # oldest first
+                        k = snap + q
+                        snaps[n_snaps, q] = snap_ring[k if k < n_snap else k - n_snap]
+                    n_snaps += 1
+                else:
+                    s[S_BASE] += a_base * (energy - s[S_BASE])
+            row[H_BASE] = s[S_BASE]
+            n_hops += 1
+            hop_n = hop_e = hop_c = hop_f = hop_ff = hop_bad = 0.0
+    s[S_PTR] = ptr
+    s[S_N] = n
+    s[S_HOP_N], s[S_HOP_E], s[S_HOP_C] = hop_n, hop_e, hop_c
+    s[S_HOP_F], s[S_HOP_FF], s[S_HOP_BAD] = hop_f, hop_ff, hop_bad
+    s[S_SETTLE], s[S_LAST_BAD] = settle, last_bad
+    s[S_SNAP] = snap
+    return n_hops, n_snaps
+
+
+@functools.lru_cache(maxsize=16)
+def _band_pass(low: float, high: float, fs: float) -> NDArray:
+    """2nd-order Butterworth band-pass as SOS (cached, read-only)."""
+    sos = scipy.signal.butter(2, [low, high], "bandpass", output="sos", fs=fs)
+    sos.setflags(write=False)
+    return sos
+
+
+def _peak(
+    snapshot: NDArray, sample_period: float, band: tuple[float, float]
+) -> tuple[float, float]:
+    """Return the frequency [Hz] and peak-to-median ratio of a snapshot's spectrum in ``band``."""
+    n = snapshot.size
+    spec = np.abs(np.fft.rfft(snapshot * np.hanning(n), 4 * n)) ** 2
+    freq = np.fft.rfftfreq(4 * n, sample_period)
+    inside = np.flatnonzero((freq >= band[0]) & (freq <= band[1]))
+    band_spec = spec[inside]
+    k = int(np.argmax(band_spec))
+    median = float(np.median(band_spec))
+    ratio = float(band_spec[k] / median) if median > 0 else math.inf
+    i = inside[k]
+    f = freq[i]
+    if 0 < i < spec.size - 1 and spec[i - 1] > 0 and spec[i + 1] > 0:
+        lo, mid, hi = np.log(spec[i - 1 : i + 2])
+        den = lo - 2 * mid + hi
+        if den < 0:
+            f += 0.5 * (lo - hi) / den * (freq[1] - freq[0])
+    return float(f), ratio
+
+
+class ChatterMonitor:
+    """Streaming chatter detection (see the module docstring).
+
+    Parameters
+    ----------
+    process : ProcessInfo
+    sample_period : float
+        [s].
+    config : MonitorConfig
+    """
+
+    def __init__(self, process: ProcessInfo, sample_period: float, config: MonitorConfig) -> None:
+        lo, hi = config.chatter_band
+        nyquist = 0.5 / sample_period
+        if hi >= nyquist:
+            raise ValueError(f"chatter_band upper edge {hi:g} Hz must lie below {nyquist:g} Hz")
+        self.info = process
+        self.sample_period = float(sample_period)
+        self.config = config
+        lag = 1.0 / (process.spindle_frequency * sample_period)
+        self._hop = max(1, round(config.chatter_hop / sample_period))
+        self._par = np.array([lag, self._hop, config.chatter_ratio, 50.0])
+        self._ring_len = int(lag) + 4
+        self._sos = _band_pass(lo, hi, 1.0 / sample_period)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget all history."""
+        self._s = np.zeros(N_STATE)
+        self._s[S_LAST_BAD] = -1.0  # as if the sample before the first had been invalid
+        self._ring = np.zeros(self._ring_len)
+        self._zi = np.zeros((self._sos.shape[0], 2))
+        self._snap = np.zeros(self.config.chatter_window)
+        self._run = 0
+        self._run_start = math.nan
+        self._in_chatter = False
+        self._quiet_opr = math.nan
+        self._hops = 0
+        self._last_pass = -2
+
+    def process(
+        self, time: NDArray, force: NDArray, valid: NDArray
+    ) -> list[tuple[MonitorEvent, float]]:
+        """Consume one chunk; return the chatter events (and the time their hop ended).
+
+        Parameters
+        ----------
+        time, force, valid : ndarray, shape (n,)
+
+        Returns
+        -------
+        list of (MonitorEvent, float)
+            Events with ``detected_at`` still on the estimate's clock (the caller adds the
+            estimator delay), and the end time of the deciding hop.
+        """
+        n = force.shape[0]
+        cap = n // self._hop + 2
+        hops = np.empty((cap, N_HOP))
+        snaps = np.empty((cap, self.config.chatter_window))
+        n_hops, _ = chatter_kernel(
+            time, force, valid, self._par, self._s, self._ring, self._sos, self._zi,
+            self._snap, hops, snaps,
+        )  # fmt: skip
+        out: list[tuple[MonitorEvent, float]] = []
+        rows = hops[:n_hops]
+        cfg = self.config
+        quiet = np.flatnonzero((rows[:, H_CAND] == 0) & (rows[:, H_BAD] == 0)
+                               & np.isfinite(rows[:, H_OPR]))  # fmt: skip
+        candidates = np.flatnonzero(rows[:, H_CAND] > 0)
+        # only candidate hops need a look; any other hop ends a run (hop numbers are global,
+        # so that runs carry over chunk boundaries exactly)
+        for k_snap, h in enumerate(candidates.tolist()):
+            g = self._hops + h
+            if g != self._last_pass + 1:
+                self._run = 0
+                self._in_chatter = False
+            before = quiet[quiet < h]
+            if before.size:
+                self._quiet_opr = float(rows[before[-1], H_OPR])
+            row = rows[h]
+            freq, peak = _peak(snaps[k_snap], self.sample_period, cfg.chatter_band)
+            if peak < cfg.chatter_peak:
+                self._run = 0
+                self._in_chatter = False
+                self._last_pass = -2
+                continue
+            self._last_pass = g
+            if self._run == 0:
+                self._run_start = float(row[H_T0])
+            self._run += 1
+            if self._run >= cfg.chatter_hops and not self._in_chatter:
+                self._in_chatter = True
+                ratio = float(row[H_ENERGY] / row[H_BASE]) if row[H_BASE] > 0 else math.inf
+                event = MonitorEvent(
+                    time=self._run_start,
+                    kind="chatter",
+                    severity="alarm",
+                    value=ratio,
+                    threshold=cfg.chatter_ratio,
+                    detail=(
+                        f"chatter at {freq:.0f} Hz: non-periodic band energy {ratio:.1f}x the"
+                        f" stable level, spectral peak {peak:.0f}x the band median"
+                    ),
+                    detected_at=float(row[H_T1]),
+                    data={
+                        "frequency": freq,
+                        "peak_ratio": peak,
+                        "once_per_revolution": float(row[H_OPR]),
+                        "once_per_revolution_stable": self._quiet_opr,
+                        "unit": "energy ratio",
+                    },
+                )
+                out.append((event, float(row[H_T1])))
+        if quiet.size:
+            self._quiet_opr = float(rows[quiet[-1], H_OPR])
+        self._hops += n_hops
+        return out

@@ -1,0 +1,259 @@
+"""Breakage and chipping decisions of the tooth monitor (numba; see :mod:`.teeth`).
+
+:func:`breakage_step` runs every ``BREAKAGE_DECIMATION`` samples on the force integral,
+:func:`chipping_revolution` once per engaged revolution on the flute pattern; both write
+event rows of the layout in :mod:`._layout`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+from numpy.typing import NDArray
+
+from cutforce.monitoring._layout import (
+    E_DETECT,
+    E_FLUTE,
+    E_KIND,
+    E_RELATIVE,
+    E_SIGMA,
+    E_THRESHOLD,
+    E_TIME,
+    E_VALUE,
+    F_CUSUM,
+    F_CUSUM_T,
+    F_G,
+    F_U,
+    KIND_BREAKAGE,
+    KIND_CHIPPING,
+    LOAD_REVOLUTIONS,
+    P_A_D,
+    P_A_N,
+    P_A_P,
+    P_BETA,
+    P_BIN_RATE,
+    P_DECIM,
+    P_H,
+    P_KAPPA,
+    P_KB,
+    P_LATCH,
+    P_LOAD,
+    P_M,
+    P_REV,
+    P_STEADY,
+    P_TOOTH,
+    P_WARM,
+    P_Z,
+    REFERENCE_REVOLUTIONS,
+    S_D_T,
+    S_DPTR,
+    S_DVAR,
+    S_DVAR_N,
+    S_ENG,
+    S_GATE,
+    S_GATE_N,
+    S_LAST_BAD,
+    S_LAST_T,
+    S_LATCH,
+    S_N,
+    S_NEG_N,
+    S_PAT_N,
+    S_PTR,
+    S_REV_T,
+    S_RUN,
+    S_SETTLED,
+    S_SHIFT,
+    S_TRMS,
+    S_YVAR,
+    S_YVAR_N,
+    SETTLE_REVOLUTIONS,
+)  # fmt: skip
+
+
+@numba.njit(cache=True, error_model="numpy")
+def align(wave: NDArray, z: int, m: int) -> int:
+    """Bin shift that puts the tooth boundary at the template's largest jump."""
+    tpl = wave[z + 1]
+    best, at = -1.0, 0
+    for b in range(m):
+        jump = abs(tpl[b] - tpl[b - 1])  # b − 1 = −1 wraps to the last bin
+        if jump > best:
+            best, at = jump, b
+    return at
+
+
+@numba.njit(cache=True, error_model="numpy")
+def latch(par: NDArray, s: NDArray, flute: NDArray) -> None:
+    """After an event: re-learn before the next decision."""
+    s[S_LATCH] = par[P_LATCH]
+    flute[:, F_CUSUM] = 0.0
+
+
+@numba.njit(cache=True, error_model="numpy")
+def chipping_revolution(
+    par: NDArray, s: NDArray, flute: NDArray, trms: float, n_ev: int, ev: NDArray,
+    history: NDArray,
+) -> int:
+    """Chipping CUSUMs on the flute pattern of the revolution just completed.
+
+    While the load changes (the template's RMS moves by more than ``steady_load`` over
+    ``LOAD_REVOLUTIONS``: entry, exit, depth and width steps) and for ``SETTLE_REVOLUTIONS``
+    after, the usual pattern follows quickly and nothing is judged; in steady cutting it is
+    held while any CUSUM runs, so that a chip stands out until it is reported, and the noise
+    level learns only in control.
+    """
+    z = flute.shape[0]
+    mean = 0.0
+    for q in range(z):
+        mean += flute[q, F_G]
+    mean /= z
+    if not mean > 0.0:
+        return n_ev
+    k_hist = int(s[S_PAT_N]) % history.shape[0]
+    old = history[k_hist]  # the template RMS LOAD_REVOLUTIONS ago
+    history[k_hist] = trms
+    steady = s[S_PAT_N] >= history.shape[0] and abs(trms - old) <= par[P_LOAD] * trms
+    # after a load change the pattern settles before it is judged (it followed with a lag)
+    s[S_SETTLED] = s[S_SETTLED] + 1.0 if steady else 0.0
+    settling = s[S_SETTLED] < SETTLE_REVOLUTIONS
+    running = False
+    for c in range(z):
+        running = running or flute[c, F_CUSUM] > 0.0
+    learned = s[S_PAT_N] >= par[P_WARM] / z
+    if settling:
+        flute[:, F_CUSUM] = 0.0
+        running = False
+    elif learned and s[S_ENG] > par[P_WARM]:
+        sigma = math.sqrt(s[S_YVAR]) / trms if s[S_YVAR_N] > 0 else math.inf
+        for c in range(z):
+            # flute c cut less than its usual share and the one after it, c − 1, more
+            prev = (c - 1) % z
+            e_c = flute[c, F_G] / mean - flute[c, F_U]
+            e_p = flute[prev, F_G] / mean - flute[prev, F_U]
+            y = e_p - e_c
+            zc = y / sigma
+            if not running and (s[S_YVAR_N] < 2 * z or abs(zc) < 4.0):
+                a = max(par[P_A_N], 1.0 / (s[S_YVAR_N] + 1.0))
+                s[S_YVAR] += a * ((y * trms) ** 2 - s[S_YVAR])
+                s[S_YVAR_N] += 1.0
+            if s[S_LATCH] > 0.0 or s[S_YVAR_N] < 4 * z:
+                continue
+            up = flute[c, F_CUSUM] + zc - par[P_KAPPA]
+            if flute[c, F_CUSUM] <= 0.0 and up > 0.0:
+                flute[c, F_CUSUM_T] = s[S_REV_T]
+            flute[c, F_CUSUM] = max(0.0, up)
+            if flute[c, F_CUSUM] > par[P_H]:
+                e_row = ev[min(n_ev, ev.shape[0] - 1)]  # the caller sizes ev; never past it
+                e_row[E_KIND] = KIND_CHIPPING
+                e_row[E_TIME] = flute[c, F_CUSUM_T]
+                e_row[E_DETECT] = s[S_LAST_T]
+                e_row[E_VALUE] = flute[c, F_CUSUM]
+                e_row[E_THRESHOLD] = par[P_H]
+                e_row[E_FLUTE] = c
+                e_row[E_RELATIVE] = e_c
+                e_row[E_SIGMA] = sigma
+                n_ev += 1
+                latch(par, s, flute)
+                running = False
+                break
+    # the usual pattern: quick while the load changes and settles, held while a CUSUM
+    # runs, else slow
+    if settling:
+        a_u = max(1.0 / LOAD_REVOLUTIONS, 1.0 / (s[S_PAT_N] + 1.0))
+    elif running:
+        a_u = 0.0
+    else:
+        a_u = max(par[P_A_P], 1.0 / (s[S_PAT_N] + 1.0))
+    for q in range(z):
+        flute[q, F_U] += a_u * (flute[q, F_G] / mean - flute[q, F_U])
+    s[S_PAT_N] += 1.0
+    return n_ev
+
+
+
+@numba.njit(cache=True, error_model="numpy", _nrt=False)
+def ago(ring: NDArray, ptr: int, delay: float) -> float:
+    """Ring value ``delay`` samples before the newest (at ``ptr``), linear interpolation."""
+    n = ring.shape[0]
+    i0 = int(delay)
+    frac = delay - i0
+    a = ptr - i0
+    if a < 0:
+        a += n
+    b = a - 1 if a > 0 else n - 1
+    return (1.0 - frac) * ring[a] + frac * ring[b]
+
+
+@numba.njit(cache=True, error_model="numpy", _nrt=False)  # no refcounting: called often
+def breakage_step(
+    t: float, x: float, par: NDArray, s: NDArray, run_ring: NDArray, q_ring: NDArray,
+    x_ring: NDArray, ev: NDArray, n_ev: int,
+) -> int:  # fmt: skip
+    """Breakage statistic ``E`` at a decimated sample (module docstring); returns events."""
+    tooth = par[P_TOOTH]
+    rev = par[P_REV]
+    step = par[P_DECIM]
+    n = s[S_N]  # samples so far, this one included
+    dptr = int(s[S_DPTR]) + 1
+    if dptr >= q_ring.shape[0]:
+        dptr = 0
+    s[S_DPTR] = dptr
+    # S: the force summed over the last tooth period (full-rate running sum)
+    q = s[S_RUN] - ago(run_ring, int(s[S_PTR]), tooth) if n > tooth + 2.0 else 0.0
+    q_ring[dptr] = q
+    x_ring[dptr] = x
+    span = REFERENCE_REVOLUTIONS * rev + tooth
+    if n < span + 2.0 * step or n - s[S_LAST_BAD] <= span + step:
+        s[S_D_T] = math.nan  # not yet a whole span of valid samples
+        return n_ev
+    # the feed must be steady (travel per revolution, as for the teeth); it changes slowly,
+    # so the gate is judged every eighth step
+    if s[S_GATE_N] <= 0.0:
+        s[S_GATE_N] = 8.0
+        x1 = ago(x_ring, dptr, rev / step)
+        f1 = abs(x - x1)
+        f0 = abs(x1 - ago(x_ring, dptr, 2.0 * rev / step))
+        top = max(f1, f0)
+        s[S_GATE] = 1.0 if top > 0.0 and abs(f1 - f0) <= par[P_STEADY] * top else 0.0
+    s[S_GATE_N] -= 1.0
+    if s[S_GATE] <= 0.0 or s[S_ENG] <= 0.0:
+        s[S_D_T] = math.nan
+        return n_ev
+    ref = 0.0
+    for k in range(1, REFERENCE_REVOLUTIONS + 1):
+        ref += ago(q_ring, dptr, k * rev / step)
+    d = (q - ref / REFERENCE_REVOLUTIONS) / tooth  # E, in newtons of mean force
+    learned = s[S_DVAR_N] >= 4.0 * rev / step
+    var = s[S_DVAR]
+    if learned and s[S_ENG] > par[P_WARM] and s[S_LATCH] <= 0.0:
+        if d * d > 9.0 * var and d < 0.0:  # a deficit: where it began
+            if math.isnan(s[S_D_T]):
+                s[S_D_T] = t
+                s[S_NEG_N] = n
+        else:
+            s[S_D_T] = math.nan
+        kb = par[P_KB]
+        if d < 0.0 and d * d > kb * kb * var and d < -par[P_BETA] * s[S_TRMS]:
+            sigma = math.sqrt(var)
+            e_row = ev[min(n_ev, ev.shape[0] - 1)]  # the caller sizes ev; never past it
+            e_row[E_KIND] = KIND_BREAKAGE
+            e_row[E_TIME] = s[S_D_T]
+            e_row[E_DETECT] = t
+            e_row[E_VALUE] = d / sigma
+            e_row[E_THRESHOLD] = -kb
+            # the flute whose tooth window held the middle of the deficit
+            k = math.floor(((s[S_NEG_N] - 0.5 * tooth) * par[P_BIN_RATE] - s[S_SHIFT]) / par[P_M])
+            e_row[E_FLUTE] = int(k) % int(par[P_Z])
+            e_row[E_RELATIVE] = d / s[S_TRMS]
+            e_row[E_SIGMA] = sigma
+            n_ev += 1
+            s[S_D_T] = math.nan
+            s[S_LATCH] = par[P_LATCH]
+    if not learned or d * d < 9.0 * var:
+        a = max(par[P_A_D], 1.0 / (s[S_DVAR_N] + 1.0))
+        s[S_DVAR] += a * (d * d - var)
+        s[S_DVAR_N] += 1.0
+    return n_ev
+
+

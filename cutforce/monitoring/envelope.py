@@ -1,0 +1,398 @@
+"""Teach-in: envelopes learned from good parts along the path, air cuts, and the wear trend.
+
+Every steady tooth has a *cutting level* (the AC force of its waveform less the noise,
+:mod:`cutforce.monitoring.teeth`), free of the friction that the estimator cannot remove
+completely. A part is the mean level per path bin (``path_bin`` of path length,
+:mod:`cutforce.monitoring.path`): a :class:`PartSummary`.
+
+:class:`TeachIn` learns ``N`` good parts of one program: per bin the mean level ``μ``, and one
+relative spread pooled over all cutting bins and parts, shrunk towards a prior (``ν₀`` degrees
+of freedom at ``envelope_prior``) so that one part gives a wide band and more parts a narrower
+one. The band is ``μ·(1 ± max(k·√(1+1/N)·s, margin)) ± k·√(1+1/N)·s_floor`` (``s_floor``: the
+level's spread where the program does not cut). :class:`EnvelopeMonitor` compares a running
+part bin by bin:
+
+* ``air_cut`` (alarm): the reference cuts in the bin (its level at least a quarter of the
+  program's typical cutting level) and the part's level is below ``air_cut_fraction·μ`` for
+  ``air_cut_bins`` bins in a row — a missing tool, or a missing workpiece;
+* ``envelope`` (warning): the level leaves the band (reported once per excursion).
+
+The wear trend (:class:`WearTrend`) follows the ratio of each part's mean cutting level to the
+reference's over the bins where both cut: a blunt tool pushes harder (edge forces grow with the
+flank wear land). A rise above ``wear_warning`` is reported with its drift per part and the
+part at which the linear trend reaches ``wear_limit``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from cutforce.io.atomic import atomic_write_text
+from cutforce.monitoring.config import MonitorConfig, ProcessInfo
+from cutforce.monitoring.events import MonitorEvent
+from cutforce.monitoring.path import PathProfile
+from cutforce.monitoring.teeth import FLAG_STEADY, ToothRecords
+
+__all__ = ["EnvelopeMonitor", "PartSummary", "TeachIn", "WearTrend"]
+
+FORMAT = "cutforce.teach-in/1"
+_CUTTING_SHARE = 0.25  # of the program's typical (90th percentile) level
+
+
+@dataclass(frozen=True)
+class PartSummary:
+    """One monitored part: its path and its cutting level per path bin.
+
+    Parameters
+    ----------
+    spindle_speed : float
+        [min⁻¹].
+    flutes : int
+    path_bin : float
+        [m].
+    bins_per_tooth : int
+        The tooth-waveform resolution the levels were taken with.
+    profile : PathProfile
+    level : ndarray, shape (n_bins,)
+        Mean cutting level per bin [N] (NaN: no steady tooth there).
+    end_time : float
+        Time of the part's last sample [s].
+    """
+
+    spindle_speed: float
+    flutes: int
+    path_bin: float
+    bins_per_tooth: int
+    profile: PathProfile
+    level: NDArray = field(repr=False)
+    end_time: float = math.nan
+
+
+class TeachIn:
+    """Envelopes learned from good parts of one program (see the module docstring).
+
+    Parameters
+    ----------
+    parts : sequence of PartSummary
+        Good parts of one program (same speed, flutes, path), at least one.
+    config : MonitorConfig
+        Band settings.
+
+    Raises
+    ------
+    ValueError
+        If the parts are not of one program (the message says how they differ).
+    """
+
+    def __init__(self, parts: Sequence[PartSummary], config: MonitorConfig) -> None:
+        if not parts:
+            raise ValueError("teach-in needs at least one good part")
+        first = parts[0]
+        for k, p in enumerate(parts[1:], start=2):
+            reasons = _mismatch(first, p)
+            if reasons:
+                raise ValueError(f"good part {k} is not of the same program: {'; '.join(reasons)}")
+        n_bins = max(p.level.size for p in parts)
+        levels = np.full((len(parts), n_bins), np.nan)
+        for k, p in enumerate(parts):
+            levels[k, : p.level.size] = p.level
+        with np.errstate(invalid="ignore"):
+            mean = np.nanmean(levels, axis=0) if len(parts) else levels[0]
+        self.parts = len(parts)
+        self.first = first
+        self.mean = mean
+        self.config = config
+        typical = np.nanpercentile(mean, 90) if np.isfinite(mean).any() else 0.0
+        self.cutting = np.nan_to_num(mean) >= _CUTTING_SHARE * typical
+        self.typical = float(typical)
+        dev = levels[:, self.cutting] / mean[self.cutting] - 1.0
+        dev = dev[np.isfinite(dev)]
+        floor = levels[:, ~self.cutting] - mean[~self.cutting]
+        floor = floor[np.isfinite(floor)]
+        dof = max(0, dev.size - int(self.cutting.sum()))  # one mean per bin
+        nu0, s0 = config.envelope_prior_weight, config.envelope_prior
+        self.spread = math.sqrt((nu0 * s0**2 + float(np.sum(dev**2))) / (nu0 + dof))
+        floor_dof = max(0, floor.size - int((~self.cutting).sum()))
+        floor_prior = s0 * typical
+        self.floor_spread = math.sqrt(
+            (nu0 * floor_prior**2 + float(np.sum(floor**2))) / (nu0 + floor_dof)
+        )
+
+    def band(self) -> tuple[NDArray, NDArray]:
+        """Lower and upper limit of the level per bin [N]."""
+        cfg = self.config
+        k = cfg.envelope_sigma * math.sqrt(1.0 + 1.0 / self.parts)
+        rel = max(k * self.spread, cfg.envelope_margin)
+        mean = np.nan_to_num(self.mean)
+        half = rel * mean + k * self.floor_spread
+        return mean - half, mean + half
+
+    def check(
+        self, process: ProcessInfo, profile: PathProfile | None = None, complete: bool = True
+    ) -> None:
+        """Refuse a part of another program.
+
+        Parameters
+        ----------
+        process : ProcessInfo
+        profile : PathProfile, optional
+            The part's path.
+        complete : bool
+            False: the path has only begun, and only its start is compared.
+
+        Raises
+        ------
+        ValueError
+            Naming what differs.
+        """
+        reasons = []
+        if not math.isclose(process.spindle_speed, self.first.spindle_speed, rel_tol=1e-3):
+            reasons.append(f"spindle speed {process.spindle_speed:g} min^-1, the reference's"
+                           f" {self.first.spindle_speed:g} min^-1")  # fmt: skip
+        if process.flutes != self.first.flutes:
+            reasons.append(f"{process.flutes} flutes, the reference {self.first.flutes}")
+        if profile is not None:
+            diffs = self.first.profile.differences(profile)
+            reasons.extend(diffs if complete else [d for d in diffs if d.startswith("it starts")])
+        if reasons:
+            raise ValueError("reference is from another program: " + "; ".join(reasons))
+
+    def to_dict(self) -> dict:
+        """JSON-serialisable form (the learned parts themselves are not kept)."""
+        return {
+            "format": FORMAT,
+            "parts": self.parts,
+            "spindle_speed": self.first.spindle_speed,
+            "flutes": self.first.flutes,
+            "path_bin": self.first.path_bin,
+            "bins_per_tooth": self.first.bins_per_tooth,
+            "profile": self.first.profile.to_dict(),
+            "mean": [None if not math.isfinite(v) else float(v) for v in self.mean],
+            "spread": self.spread,
+            "floor_spread": self.floor_spread,
+        }
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write the reference as JSON (atomically)."""
+        return atomic_write_text(path, json.dumps(self.to_dict(), indent=1))
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str], config: MonitorConfig) -> TeachIn:
+        """Read a reference written by :meth:`save`."""
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+        if data.get("format") != FORMAT:
+            raise ValueError(f"{path}: not a cutforce teach-in reference")
+        mean = np.array([math.nan if v is None else v for v in data["mean"]], dtype=float)
+        part = PartSummary(
+            data["spindle_speed"], data["flutes"], data["path_bin"], data["bins_per_tooth"],
+            PathProfile.from_dict(data["profile"]), mean,
+        )  # fmt: skip
+        ref = cls([part], config)
+        ref.parts = int(data["parts"])
+        ref.spread = float(data["spread"])
+        ref.floor_spread = float(data["floor_spread"])
+        return ref
+
+
+def _mismatch(a: PartSummary, b: PartSummary) -> list[str]:
+    reasons = []
+    if not math.isclose(a.spindle_speed, b.spindle_speed, rel_tol=1e-3):
+        reasons.append(f"spindle speed {b.spindle_speed:g} vs {a.spindle_speed:g} min^-1")
+    if a.flutes != b.flutes:
+        reasons.append(f"{b.flutes} vs {a.flutes} flutes")
+    if a.path_bin != b.path_bin or a.bins_per_tooth != b.bins_per_tooth:
+        reasons.append("monitored with other path bins or tooth bins")
+    reasons.extend(a.profile.differences(b.profile))
+    return reasons
+
+
+class EnvelopeMonitor:
+    """Per-path-bin levels of a running part, checked against a teach-in reference.
+
+    Parameters
+    ----------
+    process : ProcessInfo
+    config : MonitorConfig
+    reference : TeachIn or None
+        None: the part is only summarised (first part, or teach-in itself).
+    """
+
+    def __init__(self, process: ProcessInfo, config: MonitorConfig,
+                 reference: TeachIn | None = None) -> None:  # fmt: skip
+        self.info = process
+        self.config = config
+        self.reference = reference
+        if reference is not None:
+            reference.check(process)
+            self._lower, self._upper = reference.band()
+        self.reset()
+
+    def reset(self) -> None:
+        """Start a new part."""
+        self._sum = np.zeros(64)
+        self._count = np.zeros(64, dtype=np.int64)
+        self._start = np.full(64, np.nan)
+        self._open = -1
+        self._last = -1  # highest bin seen
+        self._air_run = 0
+        self._air_start = math.nan
+        self._outside = False
+
+    def _grow(self, n: int) -> None:
+        if n <= self._sum.size:
+            return
+        size = max(n, 2 * self._sum.size)
+        for name, fill in (("_sum", 0.0), ("_count", 0), ("_start", np.nan)):
+            old = getattr(self, name)
+            new = np.full(size, fill, dtype=old.dtype)
+            new[: old.size] = old
+            setattr(self, name, new)
+
+    def process(self, teeth: ToothRecords, path: NDArray) -> list[MonitorEvent]:
+        """Take the teeth of one chunk with their path coordinates [m]; return events."""
+        out: list[MonitorEvent] = []
+        if len(teeth) == 0:
+            return out
+        bins = np.floor(path / self.config.path_bin).astype(np.int64)
+        use = ((teeth.flags & FLAG_STEADY) > 0) & np.isfinite(teeth.level)
+        self._grow(int(bins.max()) + 1)
+        self._last = max(self._last, int(bins.max()))
+        np.add.at(self._sum, bins[use], teeth.level[use])
+        np.add.at(self._count, bins[use], 1)
+        used = np.flatnonzero(use)
+        if used.size:  # the start of each bin's first steady tooth
+            b_used, first = np.unique(bins[used], return_index=True)
+            fresh = np.isnan(self._start[b_used])
+            self._start[b_used[fresh]] = teeth.start[used[first[fresh]]]
+        if self.reference is None:
+            return out
+        # the path only grows: a bin is complete when a tooth of a later bin arrives
+        uniq, first = np.unique(bins, return_index=True)
+        for k, b in enumerate(uniq.tolist()):
+            if b > self._open:
+                if self._open >= 0:
+                    out.extend(self._close(self._open, float(teeth.end[first[k]])))
+                self._open = b
+        return out
+
+    def _close(self, b: int, now: float) -> list[MonitorEvent]:
+        ref = self.reference
+        if ref is None or b >= min(ref.mean.size, self._count.size) or self._count[b] == 0:
+            return []
+        level = self._sum[b] / self._count[b]
+        mu = ref.mean[b]
+        if not math.isfinite(mu):
+            return []
+        cfg = self.config
+        events = []
+        t0 = self._start[b]
+        at = f"at path {b * cfg.path_bin * 1e3:.2f} mm"
+        if ref.cutting[b] and level < cfg.air_cut_fraction * mu:
+            if self._air_run == 0:
+                self._air_start = t0
+            self._air_run += 1
+            if self._air_run == cfg.air_cut_bins:
+                events.append(MonitorEvent(
+                    time=self._air_start, kind="air_cut", severity="alarm", value=level,
+                    threshold=cfg.air_cut_fraction * mu,
+                    detail=(f"no cutting force {at}: level {level:.2f} N where the reference"
+                            f" cut with {mu:.2f} N (missing tool or workpiece)"),
+                    detected_at=now, data={"path": b * cfg.path_bin, "unit": "N"},
+                ))  # fmt: skip
+            return events
+        self._air_run = 0
+        lo, hi = self._lower[b], self._upper[b]
+        outside = level < lo or level > hi
+        if outside and not self._outside:
+            side, limit = ("above", hi) if level > hi else ("below", lo)
+            events.append(MonitorEvent(
+                time=t0, kind="envelope", severity="warning", value=level, threshold=limit,
+                detail=(f"cutting level {level:.2f} N {side} the taught band"
+                        f" [{lo:.2f}, {hi:.2f}] N {at} ({ref.parts} good parts)"),
+                detected_at=now, data={"path": b * cfg.path_bin, "unit": "N", "reference": mu},
+            ))  # fmt: skip
+        self._outside = outside
+        return events
+
+    def finish(self, now: float) -> list[MonitorEvent]:
+        """Close the last bin (the part ended at ``now`` [s])."""
+        out = self._close(self._open, now) if self._open >= 0 else []
+        self._open = -1
+        return out
+
+    def levels(self) -> NDArray:
+        """Mean level per path bin so far [N] (NaN where no steady tooth)."""
+        n = self._last + 1
+        with np.errstate(invalid="ignore", divide="ignore"):
+            out = self._sum[:n] / self._count[:n]
+        return np.where(self._count[:n] > 0, out, np.nan)
+
+
+class WearTrend:
+    """Mean cutting level of successive parts against a reference (see the module doc).
+
+    Parameters
+    ----------
+    reference : TeachIn
+    config : MonitorConfig
+    """
+
+    def __init__(self, reference: TeachIn, config: MonitorConfig) -> None:
+        self.reference = reference
+        self.config = config
+        self.ratios: list[float] = []
+
+    def ratio(self, part: PartSummary) -> float:
+        """Part level over reference level, summed over the bins where both cut."""
+        ref = self.reference
+        n = min(part.level.size, ref.mean.size)
+        use = ref.cutting[:n] & np.isfinite(part.level[:n]) & np.isfinite(ref.mean[:n])
+        if not use.any():
+            return math.nan
+        return float(part.level[:n][use].sum() / ref.mean[:n][use].sum())
+
+    def add(self, part: PartSummary, delay: float = 0.0) -> list[MonitorEvent]:
+        """Add the next part; return a ``wear`` event if its drift exceeds the warning level.
+
+        Parameters
+        ----------
+        part : PartSummary
+        delay : float
+            Estimator delay [s] added to the detection time.
+
+        Returns
+        -------
+        list of MonitorEvent
+        """
+        r = self.ratio(part)
+        self.ratios.append(r)
+        cfg = self.config
+        drift = r - 1.0
+        if not (math.isfinite(drift) and drift > cfg.wear_warning):
+            return []
+        good = [(k, q) for k, q in enumerate(self.ratios) if math.isfinite(q)]
+        slope, projected = math.nan, math.nan
+        if len(good) >= 3:
+            k, q = np.array(good, dtype=float).T
+            slope, offset = np.polyfit(k, q, 1)
+            if slope > 0:
+                projected = (1.0 + cfg.wear_limit - offset) / slope + 1.0  # 1-based part
+        n = len(self.ratios)
+        tail = (f"; +{slope * 100:.1f} % per part, limit +{cfg.wear_limit * 100:.0f} % at part"
+                f" {projected:.0f}") if math.isfinite(projected) else ""  # fmt: skip
+        return [MonitorEvent(
+            time=part.end_time, kind="wear",
+            severity="alarm" if drift >= cfg.wear_limit else "warning",
+            value=drift, threshold=cfg.wear_warning,
+            detail=f"part {n}: cutting level +{drift * 100:.0f} % over the reference{tail}",
+            detected_at=part.end_time + delay,
+            data={"part": n, "slope": slope, "projected_part": projected, "unit": "relative"},
+        )]  # fmt: skip

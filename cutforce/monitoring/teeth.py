@@ -1,0 +1,580 @@
+r"""Per-tooth features and the breakage and chipping detectors (numba, streaming).
+
+Tooth waveforms
+---------------
+The spindle angle is known from the spindle speed (``θ = 2π·n/60·t``, up to a constant the
+monitor never needs). The force is averaged in ``M`` angle bins per tooth period: tooth ``k``
+gives a waveform ``W_k`` of ``M`` bin means, multiplied by the direction of travel (so that
+cutting force is positive both ways). At the end of each engaged revolution the tooth
+boundaries move to the largest jump of the mean waveform, where one flute's engagement ends
+and the next one starts (edge forces jump there), so that each window holds one flute's cut;
+they move only when that jump is ``ALIGN_MARGIN`` times the present boundary's (entry, exit
+and width steps change the engagement), and what was learned per flute starts again.
+
+Features of tooth ``k`` (flute ``j = k mod z``), all in :class:`ToothRecords`:
+
+* mean ``m_k`` and peak of ``W_k`` (bin resolution);
+* gain ``g_k = ⟨A_k, T⟩/⟨T, T⟩`` with ``A_k = W_k − m_k`` and ``T`` the running mean of the
+  ``A`` (template): the matched-filter estimate of how hard this tooth cut relative to the
+  usual tooth, free of the friction offset that ``m_k`` carries;
+* the neighbouring-tooth ratio ``λ_k = g_{k−1}/p_{j−1}`` (the previous tooth against its own
+  usual gain ``p``), which carries every change common to all teeth (load, depth, immersion,
+  entry and exit);
+* the residual ``r_k = g_k − p_j·λ_k`` — a first difference over teeth of the normalised
+  gains, so load changes cancel — and ``z_k = r_k/σ_r`` with ``σ_r`` its running RMS;
+* the cutting level ``g_k·rms(T)``: the tooth's AC force along the template, unbiased (zero
+  on average in an air cut), used by the envelope monitor;
+* the bin noise σ_b (the same flute one revolution apart: ``var(W_k − W_{k−z}) = 2σ_b²``).
+
+Teeth are judged only in steady feed (the table's travel over the last revolution within
+``steady_feed`` of the revolution before: per revolution, because the cutting force itself
+makes the table speed ripple with the teeth) with every sample valid. The cut is *engaged*
+while the template stands out of the noise that averaging leaves in it and ``σ_r`` is below
+``engaged_noise`` (in an air cut the gains are noise).
+
+Chipping
+--------
+Per flute, a two-sided CUSUM of ``z`` (reference κ, threshold h), after ``warmup_revolutions``
+of engaged cutting: a persistent small change of one flute's share. A flute that cuts less
+has chipped; one that cuts more follows a flute that chipped (it removes what that flute
+left). The event time is where the CUSUM's run began, the detection time the end of the
+deciding tooth.
+
+Breakage
+--------
+By the tooth's gain, at the end of each armed tooth: ``z_k < −breakage_sigma`` and
+``r_k < −breakage_drop·p_j·λ_k`` (the tooth lost most of the cut it should have made); the
+gains see the waveform, which at low speed carries the most information per tooth. And every
+``BREAKAGE_DECIMATION`` samples on the force integral (which at high speed averages the
+estimator's wide-band noise best): ``S(t)``, the force summed over the last tooth period
+``T``, against the mean of the same sums 1, 2 and 3 revolutions earlier,
+
+    E(t) = (S(t) − (S(t − T_rev) + S(t − 2T_rev) + S(t − 3T_rev))/3) / T    [N of mean force]
+
+(fractional delays by linear interpolation of the running sum). A cut repeats every
+revolution, runout included, so ``E`` is the estimator's noise (averaging three revolutions
+for the reference makes it 1.15 times that of one window rather than 1.41) plus how much the
+load changed in two revolutions — a few per cent at most for depth and width steps, entry and
+exit, which all build up over many revolutions as the tool's circle crosses the edge; feed
+changes are not judged (the feed gate). Breakage when ``E`` falls below
+``−breakage_sigma·σ_E`` (``σ_E`` its running RMS, learned on this cut) and below
+``−breakage_drop·rms(T)`` (a relative loss), while the tooth detectors are armed and the feed
+is steady. Summing the force first keeps the estimate's wide-band noise small while the
+deficit of a broken flute grows with every sample: the alarm can come during the broken
+flute's first missing cut. The event time is where ``E`` fell below ``−3σ_E`` in this excursion.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from cutforce.monitoring.config import MonitorConfig, ProcessInfo
+
+__all__ = ["ToothMonitor", "ToothRecords"]
+
+from cutforce.monitoring._layout import (
+    ALIGN_MARGIN,
+    BREAKAGE_DECIMATION,
+    E_DETECT,
+    E_FLUTE,
+    E_KIND,
+    E_RELATIVE,
+    E_SIGMA,
+    E_THRESHOLD,
+    E_TIME,
+    E_VALUE,
+    F_COUNT,
+    F_CUSUM,
+    F_FEED,
+    F_G,
+    F_P,
+    F_REV,
+    FLAG_ARMED,
+    FLAG_ENGAGED,
+    FLAG_STEADY,
+    KIND_BREAKAGE,
+    LOAD_REVOLUTIONS,
+    N_EV,
+    N_FLUTE,
+    N_PAR,
+    N_REC,
+    N_STATE,
+    P_A_D,
+    P_A_N,
+    P_A_P,
+    P_A_T,
+    P_BETA,
+    P_BIN_RATE,
+    P_DECIM,
+    P_ENG,
+    P_H,
+    P_KAPPA,
+    P_KB,
+    P_LATCH,
+    P_LOAD,
+    P_M,
+    P_REV,
+    P_STEADY,
+    P_TOOTH,
+    P_WARM,
+    P_Z,
+    R_FEED,
+    R_FLAGS,
+    R_FLUTE,
+    R_GAIN,
+    R_LEVEL,
+    R_MEAN,
+    R_NOISE,
+    R_PEAK,
+    R_RES,
+    R_T0,
+    R_T1,
+    R_X,
+    R_Z,
+    REFERENCE_REVOLUTIONS,
+    S_ALIGNED,
+    S_BAD,
+    S_BIN,
+    S_CHAIN,
+    S_CNT,
+    S_D_T,
+    S_DIR,
+    S_DPTR,
+    S_ENG,
+    S_LAST_BAD,
+    S_LAST_T,
+    S_LAST_X,
+    S_LATCH,
+    S_N,
+    S_NOISE,
+    S_NOISE_N,
+    S_OKRUN,
+    S_PAT_N,
+    S_PREV_G,
+    S_PREV_OK,
+    S_PREV_P,
+    S_PTR,
+    S_REV_T,
+    S_RUN,
+    S_RVAR,
+    S_RVAR_N,
+    S_SHIFT,
+    S_SKIP,
+    S_SUM,
+    S_T_START,
+    S_TBAD,
+    S_TBINS,
+    S_TPL_N,
+    S_TRMS,
+    S_X_START,
+)  # fmt: skip
+from cutforce.monitoring.detectors import align, breakage_step, chipping_revolution, latch
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _close_tooth(
+    k_abs: int, par: NDArray, s: NDArray, wave: NDArray, flute: NDArray, history: NDArray,
+    rec: NDArray, n_rec: int, ev: NDArray, n_ev: int,
+) -> tuple[int, int]:  # fmt: skip
+    z = int(par[P_Z])
+    m = int(par[P_M])
+    j = k_abs % z
+    if s[S_SKIP] > 0.0:  # cut short by a boundary move: not a tooth, and no gap in the cut
+        s[S_SKIP] = 0.0
+        return n_rec, n_ev
+    feed = s[S_LAST_X] - s[S_X_START]
+    afeed = abs(feed)
+    ok = s[S_TBAD] == 0.0 and s[S_TBINS] == m and afeed > 0.0
+    # steady feed: the travel over the last revolution (z teeth) against the one before;
+    # per revolution, because the cutting force itself makes the table speed ripple with
+    # the teeth (±20 % at 1000 min^-1), the more so with a broken flute
+    s[S_OKRUN] = s[S_OKRUN] + 1.0 if ok else 0.0  # consecutive complete teeth
+    flute[j, F_FEED] = afeed
+    rev = 0.0
+    for q in range(z):
+        rev += flute[q, F_FEED]
+    prev_rev = flute[j, F_REV]  # the same sum, z teeth ago
+    flute[j, F_REV] = rev
+    steady = (
+        s[S_OKRUN] >= 2 * z
+        and abs(rev - prev_rev) <= par[P_STEADY] * max(rev, prev_rev)
+    )
+    if n_rec >= rec.shape[0]:
+        return n_rec, n_ev  # cannot happen with the capacity process() gives; never write past
+    row = rec[n_rec]
+    row[:] = math.nan
+    row[R_T0] = s[S_T_START]
+    row[R_T1] = s[S_LAST_T]
+    row[R_X] = s[S_LAST_X]
+    row[R_FEED] = feed
+    row[R_FLAGS] = 0.0
+    row[R_FLUTE] = j
+    if not steady:
+        if not ok:
+            s[S_CHAIN] = 0.0
+        s[S_ENG] = 0.0
+        s[S_PREV_OK] = 0.0
+        return n_rec + 1, n_ev
+    direction = 1.0 if feed > 0 else -1.0
+    w = wave[0]
+    mean = 0.0
+    peak = -math.inf
+    for b in range(m):
+        w[b] *= direction
+        mean += w[b]
+        peak = max(peak, w[b])
+    mean /= m
+    # bin noise from the same flute one revolution earlier: var(W_k − W_{k−z}) = 2 σ_b²
+    ring = wave[1 + j]
+    if s[S_CHAIN] >= z:
+        e = 0.0
+        for b in range(m):
+            e += (w[b] - ring[b]) ** 2
+        e *= 0.5 / m
+        if s[S_NOISE_N] > 10 and e > 16.0 * s[S_NOISE]:
+            e = 16.0 * s[S_NOISE]  # a breakage or a burst must not swamp the noise estimate
+        a_n = max(par[P_A_N], 1.0 / (s[S_NOISE_N] + 1.0))
+        s[S_NOISE] += a_n * (e - s[S_NOISE])
+        s[S_NOISE_N] += 1.0
+    ring[:] = w
+    # template: running mean of the AC waveforms
+    tpl = wave[z + 1]
+    a_tpl = max(par[P_A_T], 1.0 / (s[S_TPL_N] + 1.0))
+    tt = 0.0
+    at = 0.0
+    for b in range(m):
+        ac = w[b] - mean
+        tpl[b] += a_tpl * (ac - tpl[b])
+        tt += tpl[b] * tpl[b]
+        at += ac * tpl[b]
+    s[S_TPL_N] += 1.0
+    s[S_CHAIN] += 1.0
+    noise = s[S_NOISE]
+    row[R_MEAN] = mean
+    row[R_PEAK] = peak
+    row[R_NOISE] = math.sqrt(noise) if s[S_NOISE_N] > 0 else math.nan
+    row[R_FLAGS] = FLAG_STEADY
+    s[S_DIR] = direction
+    # the template is the cut only where it stands out of what averaging noise leaves in it:
+    # an EWMA of waveforms of bin noise σ_b has RMS σ_b·sqrt(α/(2 − α))
+    a_t = par[P_A_T]
+    floor = 3.0 * math.sqrt(noise * a_t / (2.0 - a_t))
+    if not tt > 0.0:
+        s[S_PREV_OK] = 0.0
+        return n_rec + 1, n_ev
+    trms = math.sqrt(tt / m)
+    gain = at / tt
+    row[R_GAIN] = gain
+    row[R_LEVEL] = gain * trms  # zero on average in an air cut: the envelopes need it there
+    if not (s[S_NOISE_N] > 0 and tt / m > floor * floor):
+        s[S_PREV_OK] = 0.0
+        s[S_ENG] = 0.0
+        return n_rec + 1, n_ev
+    s[S_TRMS] = trms
+    warm = par[P_WARM]
+    # gain residual against the neighbouring tooth: r = g_k − p_j·g_{k−1}/p_{j−1}
+    p_j = flute[j, F_P] if flute[j, F_COUNT] > 0 else gain
+    resid = math.nan
+    zr = math.nan
+    # the residual's noise in newtons (r·rms(T)) is the estimator's, whatever the load: the
+    # relative noise, and with it every threshold, follows the load at once
+    sigma = math.sqrt(s[S_RVAR]) / trms if s[S_RVAR_N] > 0 else math.inf
+    expected = math.nan
+    if s[S_PREV_OK] > 0.0 and s[S_PREV_P] > 0.0:
+        expected = p_j * s[S_PREV_G] / s[S_PREV_P]
+        resid = gain - expected
+        zr = resid / sigma
+        row[R_RES] = resid
+        row[R_Z] = zr
+        # learn the noise from ordinary teeth only: a breakage or a burst must not inflate it
+        if s[S_RVAR_N] < 2 * z or abs(zr) < 4.0:
+            a_r = max(par[P_A_N], 1.0 / (s[S_RVAR_N] + 1.0))
+            s[S_RVAR] += a_r * ((resid * trms) ** 2 - s[S_RVAR])
+            s[S_RVAR_N] += 1.0
+    engaged = s[S_RVAR_N] >= 2 * z and sigma < par[P_ENG]
+    a_p = max(par[P_A_P], 1.0 / (flute[j, F_COUNT] + 1.0))
+    flute[j, F_P] = p_j + a_p * (gain - p_j)
+    flute[j, F_COUNT] += 1.0
+    s[S_PREV_G] = gain
+    s[S_PREV_P] = p_j
+    s[S_PREV_OK] = 1.0
+    if s[S_LATCH] > 0.0:
+        s[S_LATCH] -= 1.0
+    if not engaged:
+        s[S_ENG] = 0.0
+        flute[:, F_CUSUM] = 0.0
+        return n_rec + 1, n_ev
+    s[S_ENG] += 1.0
+    row[R_FLAGS] = FLAG_STEADY + FLAG_ENGAGED
+    if j == z - 1 and s[S_ENG] >= 2 * z:
+        # keep the tooth boundary where one flute's cut ends and the next one's begins (the
+        # template's largest jump); the engagement changes on entry, exit and width steps
+        shift = align(wave, z, m)
+        tpl = wave[z + 1]
+        if shift != 0 and abs(tpl[shift] - tpl[shift - 1]) > ALIGN_MARGIN * abs(tpl[0] - tpl[-1]):
+            s[S_SHIFT] += shift
+            for r_ in range(1, z + 2):
+                wave[r_] = np.roll(wave[r_], -shift)
+            # what was learned per flute belonged to the old windows
+            flute[:, F_COUNT] = 0.0
+            flute[:, F_CUSUM] = 0.0
+            s[S_PAT_N] = 0.0
+            s[S_CHAIN] = 0.0
+            s[S_PREV_OK] = 0.0
+            s[S_SKIP] = 1.0  # the tooth in progress has the wrong boundaries: drop it only
+            s[S_ALIGNED] += 1.0
+            return n_rec + 1, n_ev
+    flute[j, F_G] = gain
+    if j == 0:
+        s[S_REV_T] = s[S_T_START]
+    if s[S_ENG] >= z and j == z - 1:  # a whole engaged revolution: its flute pattern
+        n_ev = chipping_revolution(par, s, flute, trms, n_ev, ev, history)
+    if s[S_ENG] > warm and s[S_LATCH] <= 0.0:
+        row[R_FLAGS] += FLAG_ARMED
+        # breakage seen by the tooth's gain: most of the cut it should have made is missing
+        known = flute[j, F_COUNT] > 4 and flute[(j - 1) % z, F_COUNT] > 4
+        if known and zr < -par[P_KB] and resid < -par[P_BETA] * expected:
+            e_row = ev[min(n_ev, ev.shape[0] - 1)]  # the caller sizes ev; never past it
+            e_row[E_KIND] = KIND_BREAKAGE
+            e_row[E_TIME] = s[S_T_START]
+            e_row[E_DETECT] = s[S_LAST_T]
+            e_row[E_VALUE] = zr
+            e_row[E_THRESHOLD] = -par[P_KB]
+            e_row[E_FLUTE] = j
+            e_row[E_RELATIVE] = resid / expected
+            e_row[E_SIGMA] = sigma
+            n_ev += 1
+            latch(par, s, flute)
+    return n_rec + 1, n_ev
+
+
+@numba.njit(cache=True, error_model="numpy")
+def tooth_kernel(
+    time: NDArray, force: NDArray, valid: NDArray, position: NDArray,
+    par: NDArray, s: NDArray, wave: NDArray, flute: NDArray, history: NDArray,
+    run_ring: NDArray, q_ring: NDArray, x_ring: NDArray, rec: NDArray, ev: NDArray,
+) -> tuple[int, int]:  # fmt: skip
+    """Advance the tooth monitor over one chunk; return (records, events) written.
+
+    The per-sample work is kept in local variables (bin sums, the running force sum and
+    the ring pointer); the state array is written back before the per-bin, per-tooth and
+    decimated steps, which read it.
+    """
+    m = int(par[P_M])
+    rate = par[P_BIN_RATE]
+    decim = int(par[P_DECIM])
+    n_full = run_ring.shape[0]
+    n_rec = 0
+    n_ev = 0
+    n = s[S_N]
+    cur_bin = s[S_BIN]
+    bsum, bcnt, bbad = s[S_SUM], s[S_CNT], s[S_BAD]
+    run, last_bad = s[S_RUN], s[S_LAST_BAD]
+    ptr = int(s[S_PTR])
+    direction = s[S_DIR] if s[S_DIR] != 0.0 else 1.0
+    countdown = decim - int(n) % decim
+    for i in range(force.shape[0]):
+        b = math.floor(n * rate)
+        n += 1.0
+        f = force[i]
+        ok = valid[i]
+        if ok:
+            run += direction * f
+        else:
+            last_bad = n
+        ptr += 1
+        if ptr >= n_full:
+            ptr = 0
+        run_ring[ptr] = run
+        if b != cur_bin:
+            s[S_N] = n
+            if i > 0:
+                s[S_LAST_X] = position[i - 1]
+                s[S_LAST_T] = time[i - 1]
+            if cur_bin >= 0.0:
+                rel = int(cur_bin - s[S_SHIFT])
+                pos = rel % m
+                if bcnt > 0.0 and bbad == 0.0:
+                    wave[0, pos] = bsum / bcnt
+                    s[S_TBINS] += 1.0
+                else:
+                    s[S_TBAD] = 1.0
+                if pos == m - 1:
+                    n_rec, n_ev = _close_tooth(rel // m, par, s, wave, flute, history, rec,
+                                               n_rec, ev, n_ev)  # fmt: skip
+                    direction = s[S_DIR] if s[S_DIR] != 0.0 else 1.0
+            cur_bin = b
+            bsum = 0.0
+            bcnt = 0.0
+            bbad = 0.0
+            if int(b - s[S_SHIFT]) % m == 0:
+                s[S_T_START] = time[i]
+                s[S_X_START] = position[i]
+                s[S_TBINS] = 0.0
+                s[S_TBAD] = 0.0
+        if ok:
+            bsum += f
+            bcnt += 1.0
+        else:
+            bbad += 1.0
+        countdown -= 1
+        if countdown == 0:
+            countdown = decim
+            s[S_N] = n
+            s[S_RUN] = run
+            s[S_LAST_BAD] = last_bad
+            s[S_PTR] = ptr
+            n_ev = breakage_step(time[i], position[i], par, s, run_ring, q_ring, x_ring,
+                                  ev, n_ev)  # fmt: skip
+    s[S_N] = n
+    if force.shape[0] > 0:  # the last sample seen (a tooth may end with it)
+        s[S_LAST_X] = position[force.shape[0] - 1]
+        s[S_LAST_T] = time[force.shape[0] - 1]
+    s[S_BIN] = cur_bin
+    s[S_SUM], s[S_CNT], s[S_BAD] = bsum, bcnt, bbad
+    s[S_RUN], s[S_LAST_BAD] = run, last_bad
+    s[S_PTR] = ptr
+    return n_rec, n_ev
+
+
+@dataclass(frozen=True)
+class ToothRecords:
+    """Per-tooth features of a chunk (one row per completed tooth window).
+
+    Columns (all ndarray, shape (n,)): ``start``, ``end`` [s]; ``position`` [m] (table, at
+    the end); ``feed`` [m] (signed table travel over the tooth); ``mean``, ``peak`` [N]
+    (direction-corrected); ``gain``, ``residual`` [-], ``z`` [noise levels]; ``level``,
+    ``noise`` [N]; ``flags`` (1 steady, 2 engaged, 4 armed); ``flute``.
+    """
+
+    start: NDArray
+    end: NDArray
+    position: NDArray
+    feed: NDArray
+    mean: NDArray
+    peak: NDArray
+    gain: NDArray
+    residual: NDArray
+    z: NDArray
+    level: NDArray
+    noise: NDArray
+    flags: NDArray
+    flute: NDArray
+
+    @classmethod
+    def from_array(cls, rows: NDArray) -> ToothRecords:
+        """Columns of the kernel's record rows."""
+        cols = [rows[:, c].copy() for c in range(N_REC)]
+        cols[R_FLAGS] = cols[R_FLAGS].astype(np.int64)
+        cols[R_FLUTE] = cols[R_FLUTE].astype(np.int64)
+        return cls(*cols)
+
+    @classmethod
+    def concatenate(cls, parts: list[ToothRecords]) -> ToothRecords:
+        """Join records of successive chunks."""
+        if not parts:
+            return cls.from_array(np.zeros((0, N_REC)))
+        names = cls.__dataclass_fields__
+        return cls(**{n: np.concatenate([getattr(p, n) for p in parts]) for n in names})
+
+    def __len__(self) -> int:
+        return int(self.start.shape[0])
+
+
+class ToothMonitor:
+    """Streaming tooth features and breakage/chipping detection (see the module docstring).
+
+    Parameters
+    ----------
+    process : ProcessInfo
+        Spindle speed and flute count.
+    sample_period : float
+        [s].
+    config : MonitorConfig
+    """
+
+    def __init__(self, process: ProcessInfo, sample_period: float, config: MonitorConfig) -> None:
+        z, m = int(process.flutes), int(config.bins_per_tooth)
+        self.info = process
+        self.sample_period = float(sample_period)
+        self.config = config
+        par = np.zeros(N_PAR)
+        par[P_BIN_RATE] = sample_period * process.tooth_pass_frequency * m
+        if par[P_BIN_RATE] >= 1.0:
+            raise ValueError(
+                f"{m} bins per tooth at {process.tooth_pass_frequency:g} Hz tooth pass need"
+                f" a sample rate above {process.tooth_pass_frequency * m:g} Hz"
+            )
+        par[P_Z] = z
+        par[P_M] = m
+        par[P_A_T] = 1.0 / config.template_teeth
+        par[P_A_P] = 1.0 / config.baseline_revolutions
+        par[P_A_N] = 1.0 / config.noise_teeth
+        par[P_WARM] = config.warmup_revolutions * z
+        par[P_ENG] = config.engaged_noise
+        par[P_STEADY] = config.steady_feed
+        par[P_KB] = config.breakage_sigma
+        par[P_BETA] = config.breakage_drop
+        par[P_KAPPA] = config.chipping_reference
+        par[P_H] = config.chipping_threshold
+        par[P_LATCH] = config.latch_revolutions * z
+        tooth = 1.0 / (sample_period * process.tooth_pass_frequency)
+        par[P_TOOTH] = tooth
+        par[P_REV] = tooth * z
+        par[P_A_D] = 1.0 / (config.breakage_memory * tooth * z) * BREAKAGE_DECIMATION
+        par[P_DECIM] = BREAKAGE_DECIMATION
+        par[P_LOAD] = config.steady_load
+        self._par = par
+        self._samples_per_tooth = tooth
+        self._ring_len = int(tooth) + 8
+        self._dec_len = int(tooth * (REFERENCE_REVOLUTIONS * z + 2) / BREAKAGE_DECIMATION) + 8
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget everything learned: the next sample starts a new cut."""
+        z, m = int(self._par[P_Z]), int(self._par[P_M])
+        self._s = np.zeros(N_STATE)
+        self._s[S_BIN] = -1.0
+        self._s[S_D_T] = math.nan
+        self._s[S_PTR] = -1.0
+        self._s[S_DPTR] = -1.0
+        self._wave = np.zeros((z + 2, m))
+        self._flute = np.zeros((z, N_FLUTE))
+        self._history = np.zeros(LOAD_REVOLUTIONS)
+        self._run_ring = np.zeros(self._ring_len)
+        self._q_ring = np.zeros(self._dec_len)
+        self._x_ring = np.zeros(self._dec_len)
+
+    def process(
+        self, time: NDArray, force: NDArray, valid: NDArray, position: NDArray
+    ) -> tuple[ToothRecords, NDArray]:
+        """Consume one chunk.
+
+        Parameters
+        ----------
+        time, force, valid, position : ndarray, shape (n,)
+            Estimate time [s], force [N], validity, table position [m].
+
+        Returns
+        -------
+        (ToothRecords, ndarray)
+            The teeth completed in this chunk, and event rows (kernel layout, see
+            :mod:`cutforce.monitoring.stream`).
+        """
+        n = force.shape[0]
+        # teeth end at most every tooth period, and a boundary move (at most once per
+        # revolution) may end one more early
+        teeth = int(n / self._samples_per_tooth) + 2
+        cap = teeth + teeth // int(self._par[P_Z]) + 2
+        rec = np.empty((cap, N_REC))
+        ev = np.empty((2 * cap + 2, N_EV))
+        n_rec, n_ev = tooth_kernel(
+            time, force, valid, position, self._par, self._s, self._wave, self._flute,
+            self._history, self._run_ring, self._q_ring, self._x_ring, rec, ev,
+        )  # fmt: skip
+        return ToothRecords.from_array(rec[:n_rec]), ev[:n_ev].copy()
