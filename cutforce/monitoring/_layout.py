@@ -38,6 +38,8 @@ SETTLE_REVOLUTIONS = 16
 ALIGN_MARGIN = 1.3
 #: Revolutions whose tooth-period sums, averaged, are the breakage statistic's reference.
 REFERENCE_REVOLUTIONS = 3
+#: Noise levels learn from squares clipped at this multiple of their estimate (3σ).
+CLIP = 9.0
 #: The breakage statistic is evaluated every this many samples (0.4 ms at 20 kHz).
 BREAKAGE_DECIMATION = 8
 

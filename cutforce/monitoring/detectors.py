@@ -13,6 +13,7 @@ import numba
 from numpy.typing import NDArray
 
 from cutforce.monitoring._layout import (
+    CLIP,
     E_DETECT,
     E_FLUTE,
     E_KIND,
@@ -83,6 +84,21 @@ def align(wave: NDArray, z: int, m: int) -> int:
     return at
 
 
+@numba.njit(cache=True, error_model="numpy", _nrt=False)
+def learn_variance(s: NDArray, var: int, count: int, x2: float, a_min: float) -> None:
+    """Update the mean square ``s[var]`` (a running mean, then an EWMA of ``a_min``).
+
+    Each square is clipped at ``CLIP``·(the estimate so far): a breakage or a burst cannot
+    swamp the noise level, and an early estimate that came out low still grows (excluding
+    large values instead could lock it there).
+    """
+    if s[var] > 0.0 and x2 > CLIP * s[var]:  # a zero estimate must not lock at zero
+        x2 = CLIP * s[var]
+    a = max(a_min, 1.0 / (s[count] + 1.0))
+    s[var] += a * (x2 - s[var])
+    s[count] += 1.0
+
+
 @numba.njit(cache=True, error_model="numpy")
 def latch(par: NDArray, s: NDArray, flute: NDArray) -> None:
     """After an event: re-learn before the next decision."""
@@ -133,10 +149,8 @@ def chipping_revolution(
             e_p = flute[prev, F_G] / mean - flute[prev, F_U]
             y = e_p - e_c
             zc = y / sigma
-            if not running and (s[S_YVAR_N] < 2 * z or abs(zc) < 4.0):
-                a = max(par[P_A_N], 1.0 / (s[S_YVAR_N] + 1.0))
-                s[S_YVAR] += a * ((y * trms) ** 2 - s[S_YVAR])
-                s[S_YVAR_N] += 1.0
+            if not running:  # the noise level learns in control only
+                learn_variance(s, S_YVAR, S_YVAR_N, (y * trms) ** 2, par[P_A_N])
             if s[S_LATCH] > 0.0 or s[S_YVAR_N] < 4 * z:
                 continue
             up = flute[c, F_CUSUM] + zc - par[P_KAPPA]
@@ -250,10 +264,7 @@ def breakage_step(
             n_ev += 1
             s[S_D_T] = math.nan
             s[S_LATCH] = par[P_LATCH]
-    if not learned or d * d < 9.0 * var:
-        a = max(par[P_A_D], 1.0 / (s[S_DVAR_N] + 1.0))
-        s[S_DVAR] += a * (d * d - var)
-        s[S_DVAR_N] += 1.0
+    learn_variance(s, S_DVAR, S_DVAR_N, d * d, par[P_A_D])
     return n_ev
 
 

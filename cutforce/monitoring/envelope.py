@@ -8,9 +8,9 @@ completely. A part is the mean level per path bin (``path_bin`` of path length,
 :class:`TeachIn` learns ``N`` good parts of one program: per bin the mean level ``μ``, and one
 relative spread pooled over all cutting bins and parts, shrunk towards a prior (``ν₀`` degrees
 of freedom at ``envelope_prior``) so that one part gives a wide band and more parts a narrower
-one. The band is ``μ·(1 ± max(k·√(1+1/N)·s, margin)) ± k·√(1+1/N)·s_floor`` (``s_floor``: the
-level's spread where the program does not cut). :class:`EnvelopeMonitor` compares a running
-part bin by bin:
+one. Where the program cuts the band is ``μ·(1 ± max(k·√(1+1/N)·s, margin))``; where it does
+not, ``μ ± (k·√(1+1/N)·s_floor + margin·typical)`` (``s_floor``: the level's spread there).
+:class:`EnvelopeMonitor` compares a running part bin by bin:
 
 * ``air_cut`` (alarm): the reference cuts in the bin (its level at least a quarter of the
   program's typical cutting level) and the part's level is below ``air_cut_fraction·μ`` for
@@ -127,12 +127,17 @@ class TeachIn:
         )
 
     def band(self) -> tuple[NDArray, NDArray]:
-        """Lower and upper limit of the level per bin [N]."""
+        """Lower and upper limit of the level per bin [N].
+
+        Where the program cuts, ``μ·(1 ± max(k·√(1+1/N)·s, margin))``; elsewhere
+        ``μ ± (k·√(1+1/N)·s_floor + margin·typical)``.
+        """
         cfg = self.config
         k = cfg.envelope_sigma * math.sqrt(1.0 + 1.0 / self.parts)
         rel = max(k * self.spread, cfg.envelope_margin)
         mean = np.nan_to_num(self.mean)
-        half = rel * mean + k * self.floor_spread
+        half = np.where(self.cutting, rel * mean,
+                        k * self.floor_spread + cfg.envelope_margin * self.typical)  # fmt: skip
         return mean - half, mean + half
 
     def check(

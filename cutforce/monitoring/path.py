@@ -3,7 +3,9 @@
 Parts of one program are compared where the tool was on its path, not when: a feed override
 or a pause moves everything in time but nothing along the path. On a single axis the path
 coordinate is the distance travelled, ``s = Σ |Δx|``, with a hysteresis of ``HYSTERESIS`` so
-that encoder steps and vibration at standstill add nothing. Where the travel turns, the
+that encoder steps, vibration at standstill and the speed ripple a heavy cut makes at low feed
+(the table can stop and step back with every tooth) add nothing; the coordinate lags the
+position by that band, the same for every part. Where the travel turns, the
 turning point is a *reversal*; the start, the reversals and the length make the
 :class:`PathProfile` that tells whether two traces ran the same program.
 """
@@ -20,7 +22,7 @@ from numpy.typing import NDArray
 __all__ = ["HYSTERESIS", "PathProfile", "PathTracker"]
 
 #: Dead band of the path follower [m].
-HYSTERESIS = 5e-6
+HYSTERESIS = 50e-6
 
 _X, _S, _DIR, _STARTED, _START_X, _N_REV = range(6)
 
@@ -51,7 +53,7 @@ def path_kernel(
             direction = -1.0
         if direction != 0.0:
             if state[_DIR] != 0.0 and direction != state[_DIR]:
-                turns[n_turns] = xh - state[_DIR] * hysteresis  # where the travel turned
+                turns[n_turns] = xh + state[_DIR] * hysteresis  # the follower lags by the band
                 n_turns += 1
                 state[_N_REV] += 1.0
             state[_DIR] = direction

@@ -173,7 +173,13 @@ from cutforce.monitoring._layout import (
     S_TRMS,
     S_X_START,
 )  # fmt: skip
-from cutforce.monitoring.detectors import align, breakage_step, chipping_revolution, latch
+from cutforce.monitoring.detectors import (
+    align,
+    breakage_step,
+    chipping_revolution,
+    latch,
+    learn_variance,
+)  # fmt: skip
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -291,11 +297,7 @@ def _close_tooth(
         zr = resid / sigma
         row[R_RES] = resid
         row[R_Z] = zr
-        # learn the noise from ordinary teeth only: a breakage or a burst must not inflate it
-        if s[S_RVAR_N] < 2 * z or abs(zr) < 4.0:
-            a_r = max(par[P_A_N], 1.0 / (s[S_RVAR_N] + 1.0))
-            s[S_RVAR] += a_r * ((resid * trms) ** 2 - s[S_RVAR])
-            s[S_RVAR_N] += 1.0
+        learn_variance(s, S_RVAR, S_RVAR_N, (resid * trms) ** 2, par[P_A_N])
     engaged = s[S_RVAR_N] >= 2 * z and sigma < par[P_ENG]
     a_p = max(par[P_A_P], 1.0 / (flute[j, F_COUNT] + 1.0))
     flute[j, F_P] = p_j + a_p * (gain - p_j)
@@ -393,8 +395,10 @@ def tooth_kernel(
         run_ring[ptr] = run
         if b != cur_bin:
             s[S_N] = n
+            # the tooth's travel runs to where the next one starts; its evidence is complete
+            # with the sample before
+            s[S_LAST_X] = position[i]
             if i > 0:
-                s[S_LAST_X] = position[i - 1]
                 s[S_LAST_T] = time[i - 1]
             if cur_bin >= 0.0:
                 rel = int(cur_bin - s[S_SHIFT])

@@ -1,0 +1,382 @@
+"""Tests of the monitors on synthetic force records with hand-computed features."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from cutforce.monitoring import (
+    DEFAULT_CONFIG,
+    ChatterMonitor,
+    MonitorEvent,
+    MonitorInput,
+    OverloadMonitor,
+    PathTracker,
+    ProcessInfo,
+    TeachIn,
+    ToolMonitor,
+    ToothMonitor,
+    WearTrend,
+    check_spindle_speed,
+    find_tooth_pass,
+    monitor_estimate,
+    monitor_input,
+    read_events,
+    write_events,
+)
+from cutforce.monitoring.envelope import PartSummary
+from cutforce.monitoring.path import HYSTERESIS, PathProfile
+from cutforce.trace import Trace, TraceMeta
+
+DT = 50e-6
+SPEED = 6000.0  # min⁻¹: 200 Hz tooth pass with two flutes, 100 samples per tooth
+FZ = 30e-6
+
+
+def synthetic(
+    seconds: float = 3.0,
+    *,
+    speed: float = SPEED,
+    flutes: int = 2,
+    amplitude=None,
+    offset=None,
+    noise: float = 0.3,
+    seed: int = 0,
+    extra=None,
+) -> MonitorInput:
+    """A cut: per tooth a sawtooth (rising over the tooth, dropping where the next flute
+    starts), flute j scaled by ``amplitude(t)[j]`` on top of ``offset(t)[j]``, white noise.
+
+    The table feeds ``f_z`` per tooth. ``extra(t)`` adds any further force.
+    """
+    t = np.arange(round(seconds / DT)) * DT
+    f_tp = flutes * speed / 60.0
+    phase = t * f_tp
+    k = np.floor(phase).astype(int)
+    frac = phase - k
+    flute = k % flutes
+    amp = np.ones((t.size, flutes)) if amplitude is None else np.asarray(amplitude(t))
+    off = np.zeros((t.size, flutes)) if offset is None else np.asarray(offset(t))
+    rows = np.arange(t.size)
+    force = off[rows, flute] + amp[rows, flute] * 10.0 * (frac - 0.5)
+    force += noise * np.random.default_rng(seed).standard_normal(t.size)
+    if extra is not None:
+        force += extra(t)
+    position = 0.01 + FZ * phase
+    return MonitorInput(t, force, np.ones(t.size, bool), position)
+
+
+def run(data: MonitorInput, process: ProcessInfo | None = None, **kw) -> list[MonitorEvent]:
+    mon = ToolMonitor(process or ProcessInfo(SPEED, 2), DT, **kw)
+    mon.process(data)
+    return list(mon.finish().events)
+
+
+# -- events ------------------------------------------------------------------------------------
+
+
+def test_events_round_trip_through_json_lines(tmp_path) -> None:
+    events = [
+        MonitorEvent(1.25, "breakage", "alarm", -7.5, -5.5, "flute 1 lost 90 %", 1.2531,
+                     {"flute": 1, "unit": "noise levels"}),
+        MonitorEvent(2.0, "chatter", "alarm", math.inf, 4.0, "chatter", 2.05, {"frequency": 1e3}),
+    ]
+    path = write_events(tmp_path / "events.jsonl", events)
+    lines = path.read_text().splitlines()
+    assert len(lines) == 2
+    assert json.loads(lines[1])["value"] is None  # no NaN/inf in JSON
+    back = read_events(path)
+    assert back[0] == events[0]
+    assert math.isnan(back[1].value)
+    assert back[0].latency == pytest.approx(0.0031)
+    with pytest.raises(ValueError, match="unknown event kind"):
+        MonitorEvent(0, "explosion", "alarm", 0, 0, "", 0)  # type: ignore[arg-type]
+    (tmp_path / "bad.jsonl").write_text('{"time": 1}\n')
+    with pytest.raises(ValueError, match=r"bad\.jsonl: line 1"):
+        read_events(tmp_path / "bad.jsonl")
+
+
+# -- tooth features ----------------------------------------------------------------------------
+
+
+def test_tooth_features_match_hand_computed_values() -> None:
+    # flute 0 cuts 1.2, flute 1 0.8 of the sawtooth, offsets 2 and 3 N; 100 samples per
+    # tooth in 16 angle bins: sample n is in bin floor(0.16 n)
+    data = synthetic(2.0, amplitude=lambda t: np.tile([1.2, 0.8], (t.size, 1)),
+                     offset=lambda t: np.tile([2.0, 3.0], (t.size, 1)), noise=0.0)  # fmt: skip
+    teeth, _ = ToothMonitor(ProcessInfo(SPEED, 2), DT, DEFAULT_CONFIG).process(
+        data.time, data.force, data.valid, data.table_position
+    )
+    n = np.arange(100)
+    saw = 10.0 * (n / 100 - 0.5)
+    bins = np.floor(n * 0.16).astype(int)
+    bin_means = np.array([saw[bins == b].mean() for b in range(16)])
+    late = teeth.start > 1.0
+    for j, (a, c) in enumerate(((1.2, 2.0), (0.8, 3.0))):
+        mine = late & (teeth.flute == j)
+        np.testing.assert_allclose(teeth.mean[mine], c + a * bin_means.mean(), atol=1e-9)
+        np.testing.assert_allclose(teeth.peak[mine], c + a * bin_means.max(), atol=1e-9)
+        # the template is an EWMA (α = 1/16) of the alternating teeth; after a tooth of
+        # amplitude a it stands at t_a = (a + (2 − a)(1 − α))/(2 − α) of the unit tooth, so
+        # the gain is a/t_a and the level (gain·rms of the template) a·rms
+        alpha = 1.0 / DEFAULT_CONFIG.template_teeth
+        t_a = (a + (2.0 - a) * (1.0 - alpha)) / (2.0 - alpha)
+        np.testing.assert_allclose(teeth.gain[mine], a / t_a, rtol=1e-6)
+        ac = bin_means - bin_means.mean()
+        np.testing.assert_allclose(teeth.level[mine], a * np.sqrt(np.mean(ac**2)), rtol=1e-6)
+        np.testing.assert_allclose(teeth.feed[mine], FZ, rtol=1e-9)
+    assert np.all(teeth.flags[late] & 2)  # engaged
+
+
+# -- breakage and chipping ---------------------------------------------------------------------
+
+
+def broken_after(t_break: float, flute: int = 1):
+    def amplitude(t):
+        a = np.ones((t.size, 2))
+        a[t >= t_break, flute] = 0.0
+        a[t >= t_break, 1 - flute] = 1.1  # the next flute takes the double chip
+        return a
+
+    return amplitude
+
+
+@pytest.mark.parametrize("t_break", [2.0, 2.0023, 2.0061])
+def test_breakage_is_reported_within_a_revolution(t_break: float) -> None:
+    events = run(synthetic(3.0, amplitude=broken_after(t_break), noise=1.0))
+    kinds = [e.kind for e in events]
+    assert kinds[0] == "breakage", events
+    first = events[0]
+    revolution = 60.0 / SPEED
+    assert t_break - 0.5 * revolution <= first.time <= first.detected_at
+    assert first.detected_at - t_break < revolution
+    assert first.severity == "alarm"
+
+
+def test_load_changes_common_to_all_teeth_raise_nothing() -> None:
+    # depth doubles over 0.1 s (20 revolutions), then halves at once in a feed-steady cut;
+    # an air gap from 2.5 s: all teeth change together, none alone
+    def amplitude(t):
+        a = 1.0 + np.clip((t - 1.0) / 0.1, 0.0, 1.0)
+        a = np.where(t > 1.8, 1.0 + 0.9 * np.clip((1.9 - t) / 0.1, 0.0, 1.0) + 0.1, a)
+        a = np.where(t > 2.5, a * np.clip((2.6 - t) / 0.1, 0.0, 1.0), a)
+        return np.column_stack([a, a])
+
+    assert run(synthetic(3.0, amplitude=amplitude, noise=1.0)) == []
+
+
+def test_chipping_names_the_flute_that_cuts_less() -> None:
+    def amplitude(t):
+        a = np.ones((t.size, 2))
+        a[t >= 1.5, 0] = 0.8  # flute 0 chipped: it cuts less ...
+        a[t >= 1.5, 1] = 1.2  # ... and flute 1 removes what it left
+        return a
+
+    events = run(synthetic(3.0, amplitude=amplitude, noise=1.0))
+    chips = [e for e in events if e.kind == "chipping"]
+    assert chips, events
+    assert chips[0].data["flute"] == 0
+    assert 1.5 - 0.05 <= chips[0].time <= chips[0].detected_at < 1.5 + 0.3
+    assert "breakage" not in [e.kind for e in events]
+
+
+def test_no_tooth_alarm_on_a_steady_cut_with_runout() -> None:
+    runout = lambda t: np.tile([1.15, 0.85], (t.size, 1))  # noqa: E731
+    assert run(synthetic(4.0, amplitude=runout, noise=1.5, seed=3)) == []
+
+
+# -- chatter -----------------------------------------------------------------------------------
+
+
+def test_chatter_reported_at_its_frequency_and_not_for_periodic_content() -> None:
+    onset, f_chatter = 1.5, 1234.5
+
+    def growing(t):
+        envelope = np.clip((t - onset) / 0.05, 0.0, 1.0)
+        return 8.0 * envelope * np.sin(2 * np.pi * f_chatter * t)
+
+    events = run(synthetic(2.5, extra=growing, noise=2.0))
+    chatter = [e for e in events if e.kind == "chatter"]
+    assert len(chatter) == 1, events
+    assert chatter[0].data["frequency"] == pytest.approx(f_chatter, rel=0.005)
+    assert onset <= chatter[0].time
+    assert chatter[0].detected_at - onset < 0.1
+    # a strong tone at a spindle harmonic (runout, forced vibration) is no chatter
+    harmonic = lambda t: 8.0 * np.sin(2 * np.pi * 7 * SPEED / 60 * t)  # noqa: E731
+    assert [e for e in run(synthetic(2.5, extra=harmonic, noise=2.0)) if e.kind == "chatter"] == []
+
+
+def test_chatter_monitor_once_per_revolution_indicator() -> None:
+    data = synthetic(2.0, noise=0.5, extra=lambda t: 5 * np.sin(2 * np.pi * 1234.5 * t) * (t > 1))
+    mon = ChatterMonitor(ProcessInfo(SPEED, 2), DT, DEFAULT_CONFIG)
+    (event, _), = mon.process(data.time, data.force, data.valid)
+    # stable: the force repeats every revolution; chattering: half its variance does not
+    assert event.data["once_per_revolution_stable"] < 0.05
+    assert event.data["once_per_revolution"] > 0.1
+
+
+# -- overload, path ----------------------------------------------------------------------------
+
+
+def test_overload_once_per_excursion_at_the_moving_average() -> None:
+    t = np.arange(40000) * DT
+    force = np.where((t > 0.5) & (t < 0.8), 120.0, 10.0) + 50.0 * (np.arange(t.size) % 2 - 0.5)
+    force[(t > 1.2) & (t < 1.21)] = 150.0  # 10 ms: the mean over 1 ms exceeds
+    mon = OverloadMonitor(100.0, 1e-3, DT)
+    events = mon.process(t, force, np.ones(t.size, bool))
+    assert [round(e.time, 3) for e in events] == [0.5, 1.2]
+    # the value at the crossing: above the limit, below the step (the ±25 N dither averages out)
+    assert 100.0 < events[0].value < 110.0
+    assert events[0].detected_at - events[0].time == pytest.approx(0.5e-3 - 0.5 * DT)
+
+
+def test_path_ignores_dither_and_finds_reversals() -> None:
+    rng = np.random.default_rng(0)
+    x = np.concatenate([np.linspace(0.01, 0.02, 5000), np.linspace(0.02, 0.015, 2500)])
+    x = x + 1e-6 * rng.standard_normal(x.size)  # noise: a fifth of the dead band
+    x = np.concatenate([x, np.full(3000, x[-1]) + 1e-6 * rng.standard_normal(3000)])
+    tracker = PathTracker()
+    s = np.concatenate([tracker.process(part) for part in np.array_split(x, 7)])
+    profile = tracker.profile()
+    # the follower lags by its dead band: one band lost at the start, two at the reversal
+    assert profile.length == pytest.approx(0.015 - 3 * HYSTERESIS, abs=5e-6)
+    assert profile.reversals == pytest.approx((0.02,), abs=10e-6)
+    assert s[-1] == pytest.approx(profile.length)
+    assert np.all(np.diff(s) >= 0)
+
+
+# -- teach-in, air cut, wear ---------------------------------------------------------------------
+
+
+def part(amplitude=None, seed: int = 0, seconds: float = 3.0) -> MonitorInput:
+    return synthetic(seconds, amplitude=amplitude, noise=1.0, seed=seed)
+
+
+def summary(data: MonitorInput) -> PartSummary:
+    return monitor_estimate(data, ProcessInfo(SPEED, 2), sample_period=DT).part
+
+
+def test_teach_in_bands_tighten_with_more_parts_and_air_cut_is_found() -> None:
+    goods = [summary(part(seed=k)) for k in range(5)]
+    one, five = TeachIn(goods[:1], DEFAULT_CONFIG), TeachIn(goods, DEFAULT_CONFIG)
+    width = lambda ref: np.nanmedian(np.diff(np.array(ref.band()), axis=0))  # noqa: E731
+    assert width(five) < 0.7 * width(one)
+    # the tool is missing from 1.5 s on: no force where the reference cut
+    missing = part(lambda t: np.where((t > 1.5)[:, None], 0.0, np.ones((t.size, 2))), seed=9)
+    result = monitor_estimate(missing, ProcessInfo(SPEED, 2), sample_period=DT, reference=five)
+    air = [e for e in result.events if e.kind == "air_cut"]
+    assert air
+    assert 1.5 <= air[0].time < 1.6
+    # a good part against the same reference: nothing
+    quiet = monitor_estimate(part(seed=11), ProcessInfo(SPEED, 2), sample_period=DT,
+                             reference=five)  # fmt: skip
+    assert quiet.events == ()
+
+
+def test_envelope_and_wear_trend_for_parts_that_cut_harder() -> None:
+    ref = TeachIn([summary(part(seed=k)) for k in range(3)], DEFAULT_CONFIG)
+    wear = WearTrend(ref, DEFAULT_CONFIG)
+    drifts = []
+    for k, rise in enumerate((0.0, 0.1, 0.25, 0.4)):
+        data = part(lambda t, r=rise: np.full((t.size, 2), 1.0 + r), seed=20 + k)
+        result = monitor_estimate(data, ProcessInfo(SPEED, 2), sample_period=DT,
+                                  reference=ref, wear=wear)  # fmt: skip
+        drifts.append([e for e in result.events if e.kind == "wear"])
+        if rise >= 0.25:
+            assert [e for e in result.events if e.kind == "envelope"]
+    assert drifts[0] == []
+    assert drifts[1] == []
+    assert drifts[3][0].value == pytest.approx(0.4, abs=0.05)
+    assert drifts[3][0].data["projected_part"] == pytest.approx(5.0, abs=1.0)  # +50 % limit
+    assert wear.ratios[0] == pytest.approx(1.0, abs=0.03)
+
+
+def test_reference_from_another_program_is_refused() -> None:
+    ref = TeachIn([summary(part())], DEFAULT_CONFIG)
+    shifted = part()
+    other = MonitorInput(shifted.time, shifted.force, shifted.valid, shifted.table_position + 2e-3)
+    with pytest.raises(ValueError, match=r"another program: it starts at 12\.000 mm"):
+        monitor_estimate(other, ProcessInfo(SPEED, 2), sample_period=DT, reference=ref)
+    with pytest.raises(ValueError, match="spindle speed 7000 min"):
+        monitor_estimate(part(), ProcessInfo(7000.0, 2), sample_period=DT, reference=ref)
+    longer = PathProfile(0.01, 0.02, 0.01, ())
+    assert any("long" in r for r in ref.first.profile.differences(longer))
+    with pytest.raises(ValueError, match="not of the same program"):
+        TeachIn([summary(part()), summary(part(seconds=2.0))], DEFAULT_CONFIG)
+
+
+# -- spindle speed -----------------------------------------------------------------------------
+
+
+def test_spindle_speed_off_by_more_than_two_percent_warns_naming_both() -> None:
+    data = synthetic(2.0, amplitude=lambda t: np.tile([1.1, 0.9], (t.size, 1)))
+    found = find_tooth_pass(data.force, data.valid, DT, flutes=2)
+    assert found.tooth_pass_frequency == pytest.approx(200.0, rel=1e-4)
+    assert found.spindle_speed == pytest.approx(SPEED, rel=1e-4)
+    assert find_tooth_pass(data.force, data.valid, DT).flutes == 2  # from the runout line
+    assert check_spindle_speed(data.force, data.valid, DT, ProcessInfo(6100, 2)).warning is None
+    warning = check_spindle_speed(data.force, data.valid, DT, ProcessInfo(6300, 2)).warning
+    assert "6300 min^-1" in warning
+    assert "6000 min^-1" in warning
+    result = monitor_estimate(data, ProcessInfo(6300, 2), sample_period=DT)
+    assert any("disagrees" in w for w in result.warnings)
+
+
+# -- streaming ---------------------------------------------------------------------------------
+
+
+BREAK_AND_CHATTER = synthetic(
+    2.5,
+    amplitude=broken_after(2.2),
+    extra=lambda t: 6.0 * np.clip((t - 1.4) / 0.05, 0, 1) * np.sin(2 * np.pi * 987.0 * t),
+    noise=1.0,
+)
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.lists(st.integers(min_value=1, max_value=7000), min_size=1, max_size=30))
+def test_any_chunking_gives_the_same_events_bit_for_bit(cuts: list[int]) -> None:
+    data = BREAK_AND_CHATTER
+    process = ProcessInfo(SPEED, 2, force_limit=4.3)
+
+    def events(bounds):
+        mon = ToolMonitor(process, DT, delay=7.5e-4)
+        for a, b in itertools.pairwise(bounds):
+            mon.process(data.slice(a, b))
+        result = mon.finish()
+        return result.events, result.teeth
+
+    whole = events([0, len(data)])
+    bounds = [0, *sorted({min(c * 7, len(data)) for c in cuts}), len(data)]
+    chunked = events(sorted(set(bounds)))
+    assert chunked[0] == whole[0]
+    assert {e.kind for e in whole[0]} >= {"breakage", "chatter", "overload"}
+    for name in ("start", "gain", "residual", "level", "flags"):
+        np.testing.assert_array_equal(getattr(chunked[1], name), getattr(whole[1], name))
+
+
+def test_monitor_input_reads_only_the_logged_table_position() -> None:
+    n = 400
+    meta = TraceMeta(sample_period=DT)
+    trace = Trace(np.arange(n) * DT, np.zeros(n), np.zeros(n), np.linspace(0, 1e-3, n), meta,
+                  force_true=np.full(n, 1e9))  # fmt: skip
+
+    class Estimate:  # the parts of a ForceEstimate that monitor_input uses
+        time = trace.time - 2 * DT
+        force = np.ones(n)
+        valid = np.ones(n, bool)
+        delay_samples = 2
+
+        def __len__(self) -> int:
+            return n
+
+    data = monitor_input(trace, Estimate())  # type: ignore[arg-type]
+    np.testing.assert_array_equal(data.force[2:], 1.0)  # the estimate, never force_true
+    assert not data.valid[:2].any()  # no position known yet
+    np.testing.assert_array_equal(data.table_position[2:], trace.table_position[:-2])
