@@ -72,8 +72,9 @@ def main() -> None:
         batch()  # compile
         t_mon = median_time(batch, args.repeats)
         t_chunk = median_time(chunked, args.repeats)
+        ns = t_mon / n * 1e9
         print(f"{method:7s} {t_est * 1e3:8.1f}ms {t_mon * 1e3:8.1f}ms {t_mon / t_est:6.1%}"
-              f" {t_chunk * 1e3:8.1f}ms {t_chunk / t_est:6.1%} {t_mon / n * 1e9:10.1f}")  # fmt: skip
+              f" {t_chunk * 1e3:8.1f}ms {t_chunk / t_est:6.1%} {ns:10.1f}")  # fmt: skip
     t_check = median_time(
         lambda: check_spindle_speed(data.force, data.valid, trace.sample_period, process),
         args.repeats,

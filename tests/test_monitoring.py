@@ -122,12 +122,14 @@ def test_tooth_features_match_hand_computed_values() -> None:
         mine = late & (teeth.flute == j)
         np.testing.assert_allclose(teeth.mean[mine], c + a * bin_means.mean(), atol=1e-9)
         np.testing.assert_allclose(teeth.peak[mine], c + a * bin_means.max(), atol=1e-9)
-        # the template is an EWMA (α = 1/16) of the alternating teeth; after a tooth of
-        # amplitude a it stands at t_a = (a + (2 − a)(1 − α))/(2 − α) of the unit tooth, so
-        # the gain is a/t_a and the level (gain·rms of the template) a·rms
+        # the template is an EWMA (α = 1/16) of the earlier, alternating teeth; after a
+        # tooth of amplitude b it stands at t_b = (b + (2 − b)(1 − α))/(2 − α) of the unit
+        # tooth; this tooth (a) follows one of b = 2 − a, so its gain is a/t_b and its level
+        # (gain·rms of the template) a·rms
         alpha = 1.0 / DEFAULT_CONFIG.template_teeth
-        t_a = (a + (2.0 - a) * (1.0 - alpha)) / (2.0 - alpha)
-        np.testing.assert_allclose(teeth.gain[mine], a / t_a, rtol=1e-6)
+        b = 2.0 - a
+        t_b = (b + (2.0 - b) * (1.0 - alpha)) / (2.0 - alpha)
+        np.testing.assert_allclose(teeth.gain[mine], a / t_b, rtol=1e-6)
         ac = bin_means - bin_means.mean()
         np.testing.assert_allclose(teeth.level[mine], a * np.sqrt(np.mean(ac**2)), rtol=1e-6)
         np.testing.assert_allclose(teeth.feed[mine], FZ, rtol=1e-9)

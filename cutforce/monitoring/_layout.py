@@ -15,8 +15,8 @@ N_PAR = 19
  S_CHAIN, S_ENG, S_NOISE, S_NOISE_N, S_RVAR, S_RVAR_N, S_PREV_G, S_PREV_P, S_PREV_OK,
  S_OKRUN, S_LATCH, S_D_T, S_LAST_X, S_LAST_T, S_TPL_N, S_ALIGNED, S_TRMS, S_DIR,
  S_RUN, S_LAST_BAD, S_DVAR, S_DVAR_N, S_PTR, S_DPTR, S_PAT_N, S_YVAR, S_YVAR_N, S_NEG_N,
- S_REV_T, S_GATE, S_GATE_N, S_SETTLED, S_SKIP) = range(43)  # fmt: skip
-N_STATE = 43
+ S_REV_T, S_SETTLED, S_SKIP) = range(41)  # fmt: skip
+N_STATE = 41
 
 # -- per-flute state --------------------------------------------------------------------------
 F_P, F_G, F_U, F_CUSUM, F_CUSUM_T, F_COUNT, F_FEED, F_REV = range(8)
@@ -27,17 +27,24 @@ N_FLUTE = 8
  R_FLUTE) = range(13)  # fmt: skip
 N_REC = 13
 FLAG_STEADY, FLAG_ENGAGED, FLAG_ARMED = 1, 2, 4
-(E_KIND, E_TIME, E_DETECT, E_VALUE, E_THRESHOLD, E_FLUTE, E_RELATIVE, E_SIGMA) = range(8)
-N_EV = 8
+(E_KIND, E_TIME, E_DETECT, E_VALUE, E_THRESHOLD, E_FLUTE, E_RELATIVE, E_SIGMA,
+ E_SOURCE) = range(9)  # fmt: skip
+N_EV = 9
+#: Which statistic decided (E_SOURCE): the tooth's gain, the force integral, the flute
+#: pattern of a revolution, the chipping CUSUM.
+SOURCE_TOOTH, SOURCE_INTEGRAL, SOURCE_PATTERN, SOURCE_CUSUM = 1.0, 2.0, 3.0, 4.0
 KIND_BREAKAGE, KIND_CHIPPING = 1.0, 2.0
 #: Revolutions over which the load must hold still for the chipping CUSUM to run ...
 LOAD_REVOLUTIONS = 4
 #: ... and revolutions of steady load before it does (the pattern settles after a change).
-SETTLE_REVOLUTIONS = 16
+SETTLE_REVOLUTIONS = 32
 #: A new tooth boundary must jump this much more than the present one before windows move.
-ALIGN_MARGIN = 1.3
+ALIGN_MARGIN = 2.0
 #: Revolutions whose tooth-period sums, averaged, are the breakage statistic's reference.
 REFERENCE_REVOLUTIONS = 3
+#: The flute pattern of a revolution is judged for breakage only when its mean gain (the
+#: cut against the template) exceeds this.
+MIN_SHARE = 0.45
 #: Noise levels learn from squares clipped at this multiple of their estimate (3σ).
 CLIP = 9.0
 #: The breakage statistic is evaluated every this many samples (0.4 ms at 20 kHz).

@@ -15,8 +15,9 @@ Decision
 Hops whose energy stays below ``chatter_ratio`` times the running stable level update that
 level (the first ten valid hops set it: the air-feed before the cut, or the cut's start). A
 hop above it is a candidate: the last ``chatter_window`` band-limited comb samples are kept
-and their spectrum (Hann window, 4× zero padding) must show a peak ``chatter_peak`` times
-the band's median level — chatter is narrow-band, noise and transients are not. Chatter is
+and their spectrum (Hann window, 4× zero padding, spindle harmonics left out) must show a
+peak ``chatter_peak`` times the band's median level — chatter is narrow-band, noise and
+transients are not. Chatter is
 declared after ``chatter_hops`` consecutive such hops; its time is the start of the first,
 its frequency the peak's (parabolic interpolation on the log spectrum).
 
@@ -40,7 +41,11 @@ from numpy.typing import NDArray
 from cutforce.monitoring.config import MonitorConfig, ProcessInfo
 from cutforce.monitoring.events import MonitorEvent
 
-__all__ = ["ChatterMonitor"]
+__all__ = ["HARMONIC_GUARD", "ChatterMonitor"]
+
+#: Half-width of the bands around spindle harmonics left out of the chatter peak search, as
+#: a fraction of the spindle frequency (at least two bins of the spectrum).
+HARMONIC_GUARD = 0.05
 
 # scalar state
 (S_N, S_PTR, S_HOP_N, S_HOP_E, S_HOP_C, S_HOP_F, S_HOP_FF, S_HOP_BAD, S_HOP_T0, S_SETTLE,
@@ -161,13 +166,19 @@ def _band_pass(low: float, high: float, fs: float) -> NDArray:
 
 
 def _peak(
-    snapshot: NDArray, sample_period: float, band: tuple[float, float]
+    snapshot: NDArray, sample_period: float, band: tuple[float, float], spindle: float
 ) -> tuple[float, float]:
-    """Return the frequency [Hz] and peak-to-median ratio of a snapshot's spectrum in ``band``."""
+    """Return the frequency [Hz] and peak-to-median ratio of a snapshot's spectrum in ``band``.
+
+    Bins within ``HARMONIC_GUARD`` of a spindle harmonic are left out: chatter is never
+    there, and what leaks through the comb while the load changes is.
+    """
     n = snapshot.size
     spec = np.abs(np.fft.rfft(snapshot * np.hanning(n), 4 * n)) ** 2
     freq = np.fft.rfftfreq(4 * n, sample_period)
-    inside = np.flatnonzero((freq >= band[0]) & (freq <= band[1]))
+    guard = max(HARMONIC_GUARD * spindle, 2.0 / (n * sample_period))
+    off = np.abs(freq - spindle * np.round(freq / spindle)) > min(guard, 0.25 * spindle)
+    inside = np.flatnonzero((freq >= band[0]) & (freq <= band[1]) & off)
     band_spec = spec[inside]
     k = int(np.argmax(band_spec))
     median = float(np.median(band_spec))
@@ -262,7 +273,8 @@ class ChatterMonitor:
             if before.size:
                 self._quiet_opr = float(rows[before[-1], H_OPR])
             row = rows[h]
-            freq, peak = _peak(snaps[k_snap], self.sample_period, cfg.chatter_band)
+            freq, peak = _peak(snaps[k_snap], self.sample_period, cfg.chatter_band,
+                               self.info.spindle_frequency)  # fmt: skip
             if peak < cfg.chatter_peak:
                 self._run = 0
                 self._in_chatter = False

@@ -156,7 +156,7 @@ class MonitorConfig:
     engaged_noise: float = 0.35
     steady_feed: float = 0.05
     breakage_sigma: float = 5.5
-    breakage_drop: float = 0.4
+    breakage_drop: float = 0.6
     breakage_memory: float = 16.0
     steady_load: float = 0.03
     chipping_reference: float = 1.0
@@ -164,10 +164,10 @@ class MonitorConfig:
     latch_revolutions: int = 16
     chatter_band: tuple[float, float] = (200.0, 2000.0)
     chatter_hop: float = 0.01
-    chatter_window: int = 2048
+    chatter_window: int = 1024
     chatter_ratio: float = 4.0
     chatter_peak: float = 30.0
-    chatter_hops: int = 3
+    chatter_hops: int = 2
     overload_window: float = 1e-3
     path_bin: float = 0.25e-3
     envelope_sigma: float = 4.0

@@ -19,6 +19,7 @@ from cutforce.monitoring._layout import (
     E_KIND,
     E_RELATIVE,
     E_SIGMA,
+    E_SOURCE,
     E_THRESHOLD,
     E_TIME,
     E_VALUE,
@@ -29,6 +30,7 @@ from cutforce.monitoring._layout import (
     KIND_BREAKAGE,
     KIND_CHIPPING,
     LOAD_REVOLUTIONS,
+    MIN_SHARE,
     P_A_D,
     P_A_N,
     P_A_P,
@@ -52,8 +54,6 @@ from cutforce.monitoring._layout import (
     S_DVAR,
     S_DVAR_N,
     S_ENG,
-    S_GATE,
-    S_GATE_N,
     S_LAST_BAD,
     S_LAST_T,
     S_LATCH,
@@ -69,6 +69,9 @@ from cutforce.monitoring._layout import (
     S_YVAR,
     S_YVAR_N,
     SETTLE_REVOLUTIONS,
+    SOURCE_CUSUM,
+    SOURCE_INTEGRAL,
+    SOURCE_PATTERN,
 )  # fmt: skip
 
 
@@ -117,7 +120,9 @@ def chipping_revolution(
     ``LOAD_REVOLUTIONS``: entry, exit, depth and width steps) and for ``SETTLE_REVOLUTIONS``
     after, the usual pattern follows quickly and nothing is judged; in steady cutting it is
     held while any CUSUM runs, so that a chip stands out until it is reported, and the noise
-    level learns only in control.
+    level learns only in control. A flute that lost more than ``breakage_drop`` of its usual
+    share in this revolution, by more than ``breakage_sigma`` noise levels, is reported as
+    broken at once, whatever the load did (a breakage changes the load itself).
     """
     z = flute.shape[0]
     mean = 0.0
@@ -126,6 +131,28 @@ def chipping_revolution(
     mean /= z
     if not mean > 0.0:
         return n_ev
+    # shares are judged only while the revolution cut most of what the template says (a
+    # broken flute of two leaves a half): as a cut fades out the gains are mostly noise
+    if (mean > MIN_SHARE and s[S_PAT_N] >= par[P_WARM] / z and s[S_ENG] > par[P_WARM]
+            and s[S_LATCH] <= 0.0 and s[S_YVAR_N] >= par[P_WARM]):  # fmt: skip
+        sigma = math.sqrt(s[S_YVAR]) / trms
+        for c in range(z):
+            prev = (c - 1) % z
+            e_c = flute[c, F_G] / mean - flute[c, F_U]
+            y = flute[prev, F_G] / mean - flute[prev, F_U] - e_c
+            if y > par[P_KB] * sigma and -e_c > par[P_BETA] * flute[c, F_U]:
+                e_row = ev[min(n_ev, ev.shape[0] - 1)]  # the caller sizes ev; never past it
+                e_row[E_KIND] = KIND_BREAKAGE
+                e_row[E_TIME] = s[S_REV_T]
+                e_row[E_DETECT] = s[S_LAST_T]
+                e_row[E_VALUE] = -y / sigma
+                e_row[E_THRESHOLD] = -par[P_KB]
+                e_row[E_FLUTE] = c
+                e_row[E_RELATIVE] = e_c / flute[c, F_U]
+                e_row[E_SIGMA] = sigma
+                e_row[E_SOURCE] = SOURCE_PATTERN
+                latch(par, s, flute)
+                return n_ev + 1
     k_hist = int(s[S_PAT_N]) % history.shape[0]
     old = history[k_hist]  # the template RMS LOAD_REVOLUTIONS ago
     history[k_hist] = trms
@@ -140,6 +167,12 @@ def chipping_revolution(
     if settling:
         flute[:, F_CUSUM] = 0.0
         running = False
+        if learned:  # the noise level learns here too (the breakage test needs it early)
+            for c in range(z):
+                prev = (c - 1) % z
+                y = (flute[prev, F_G] / mean - flute[prev, F_U]
+                     - flute[c, F_G] / mean + flute[c, F_U])  # fmt: skip
+                learn_variance(s, S_YVAR, S_YVAR_N, (y * trms) ** 2, par[P_A_N])
     elif learned and s[S_ENG] > par[P_WARM]:
         sigma = math.sqrt(s[S_YVAR]) / trms if s[S_YVAR_N] > 0 else math.inf
         for c in range(z):
@@ -151,7 +184,7 @@ def chipping_revolution(
             zc = y / sigma
             if not running:  # the noise level learns in control only
                 learn_variance(s, S_YVAR, S_YVAR_N, (y * trms) ** 2, par[P_A_N])
-            if s[S_LATCH] > 0.0 or s[S_YVAR_N] < 4 * z:
+            if s[S_LATCH] > 0.0 or s[S_YVAR_N] < par[P_WARM]:
                 continue
             up = flute[c, F_CUSUM] + zc - par[P_KAPPA]
             if flute[c, F_CUSUM] <= 0.0 and up > 0.0:
@@ -159,7 +192,9 @@ def chipping_revolution(
             flute[c, F_CUSUM] = max(0.0, up)
             if flute[c, F_CUSUM] > par[P_H]:
                 e_row = ev[min(n_ev, ev.shape[0] - 1)]  # the caller sizes ev; never past it
-                e_row[E_KIND] = KIND_CHIPPING
+                # a flute that lost most of its share at once has broken, not chipped
+                broken = -e_c > par[P_BETA] * flute[c, F_U]
+                e_row[E_KIND] = KIND_BREAKAGE if broken else KIND_CHIPPING
                 e_row[E_TIME] = flute[c, F_CUSUM_T]
                 e_row[E_DETECT] = s[S_LAST_T]
                 e_row[E_VALUE] = flute[c, F_CUSUM]
@@ -167,14 +202,17 @@ def chipping_revolution(
                 e_row[E_FLUTE] = c
                 e_row[E_RELATIVE] = e_c
                 e_row[E_SIGMA] = sigma
+                e_row[E_SOURCE] = SOURCE_CUSUM
                 n_ev += 1
                 latch(par, s, flute)
                 running = False
                 break
-    # the usual pattern: quick while the load changes and settles, held while a CUSUM
-    # runs, else slow
-    if settling:
+    # the usual pattern: quick while the load changes, the mean since the load became steady
+    # while it settles (an accurate start for the CUSUM), held while a CUSUM runs, else slow
+    if not steady:
         a_u = max(1.0 / LOAD_REVOLUTIONS, 1.0 / (s[S_PAT_N] + 1.0))
+    elif settling:
+        a_u = 1.0 / s[S_SETTLED]  # S_SETTLED ≥ 1 here: this revolution was steady
     elif running:
         a_u = 0.0
     else:
@@ -202,9 +240,9 @@ def ago(ring: NDArray, ptr: int, delay: float) -> float:
 @numba.njit(cache=True, error_model="numpy", _nrt=False)  # no refcounting: called often
 def breakage_step(
     t: float, x: float, par: NDArray, s: NDArray, run_ring: NDArray, q_ring: NDArray,
-    x_ring: NDArray, ev: NDArray, n_ev: int,
+    e_ring: NDArray, x_ring: NDArray, ev: NDArray, n_ev: int,
 ) -> int:  # fmt: skip
-    """Breakage statistic ``E`` at a decimated sample (module docstring); returns events."""
+    """Breakage statistics ``E`` and ``D`` at a decimated sample (see :mod:`.teeth`)."""
     tooth = par[P_TOOTH]
     rev = par[P_REV]
     step = par[P_DECIM]
@@ -217,28 +255,30 @@ def breakage_step(
     q = s[S_RUN] - ago(run_ring, int(s[S_PTR]), tooth) if n > tooth + 2.0 else 0.0
     q_ring[dptr] = q
     x_ring[dptr] = x
+    e_ring[dptr] = 0.0
     span = REFERENCE_REVOLUTIONS * rev + tooth
     if n < span + 2.0 * step or n - s[S_LAST_BAD] <= span + step:
         s[S_D_T] = math.nan  # not yet a whole span of valid samples
         return n_ev
-    # the feed must be steady (travel per revolution, as for the teeth); it changes slowly,
-    # so the gate is judged every eighth step
-    if s[S_GATE_N] <= 0.0:
-        s[S_GATE_N] = 8.0
-        x1 = ago(x_ring, dptr, rev / step)
-        f1 = abs(x - x1)
-        f0 = abs(x1 - ago(x_ring, dptr, 2.0 * rev / step))
-        top = max(f1, f0)
-        s[S_GATE] = 1.0 if top > 0.0 and abs(f1 - f0) <= par[P_STEADY] * top else 0.0
-    s[S_GATE_N] -= 1.0
-    if s[S_GATE] <= 0.0 or s[S_ENG] <= 0.0:
-        s[S_D_T] = math.nan
-        return n_ev
     ref = 0.0
     for k in range(1, REFERENCE_REVOLUTIONS + 1):
         ref += ago(q_ring, dptr, k * rev / step)
-    d = (q - ref / REFERENCE_REVOLUTIONS) / tooth  # E, in newtons of mean force
-    learned = s[S_DVAR_N] >= 4.0 * rev / step
+    e = (q - ref / REFERENCE_REVOLUTIONS) / tooth  # E, in newtons of mean force
+    e_ring[dptr] = e
+    # the feed must be steady: the travel over the last tooth period against the same tooth
+    # period a revolution earlier (phase-matched, so that the speed ripple the teeth make
+    # cancels), judged at every step so that a stop or a feed change is seen within a tooth
+    f1 = abs(x - ago(x_ring, dptr, tooth / step))
+    f0 = abs(ago(x_ring, dptr, rev / step) - ago(x_ring, dptr, (rev + tooth) / step))
+    top = max(f1, f0)
+    steady = top > 0.0 and abs(f1 - f0) <= par[P_STEADY] * top
+    if not steady or s[S_ENG] <= 0.0 or n - s[S_LAST_BAD] <= span + tooth + step:
+        s[S_D_T] = math.nan
+        return n_ev
+    # D: this deficit against the previous tooth's; a step of the estimate's offset (friction
+    # compensation) is common to both, a broken flute's deficit is not
+    d = e - ago(e_ring, dptr, tooth / step)
+    learned = s[S_DVAR_N] >= 2.0 * par[P_WARM] * tooth / step  # two warm-ups of D values
     var = s[S_DVAR]
     if learned and s[S_ENG] > par[P_WARM] and s[S_LATCH] <= 0.0:
         if d * d > 9.0 * var and d < 0.0:  # a deficit: where it began
@@ -248,7 +288,7 @@ def breakage_step(
         else:
             s[S_D_T] = math.nan
         kb = par[P_KB]
-        if d < 0.0 and d * d > kb * kb * var and d < -par[P_BETA] * s[S_TRMS]:
+        if d < 0.0 and d * d > kb * kb * var and e < -par[P_BETA] * s[S_TRMS]:
             sigma = math.sqrt(var)
             e_row = ev[min(n_ev, ev.shape[0] - 1)]  # the caller sizes ev; never past it
             e_row[E_KIND] = KIND_BREAKAGE
@@ -259,8 +299,9 @@ def breakage_step(
             # the flute whose tooth window held the middle of the deficit
             k = math.floor(((s[S_NEG_N] - 0.5 * tooth) * par[P_BIN_RATE] - s[S_SHIFT]) / par[P_M])
             e_row[E_FLUTE] = int(k) % int(par[P_Z])
-            e_row[E_RELATIVE] = d / s[S_TRMS]
+            e_row[E_RELATIVE] = e / s[S_TRMS]
             e_row[E_SIGMA] = sigma
+            e_row[E_SOURCE] = SOURCE_INTEGRAL
             n_ev += 1
             s[S_D_T] = math.nan
             s[S_LATCH] = par[P_LATCH]

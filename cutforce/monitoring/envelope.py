@@ -9,7 +9,8 @@ completely. A part is the mean level per path bin (``path_bin`` of path length,
 relative spread pooled over all cutting bins and parts, shrunk towards a prior (``ν₀`` degrees
 of freedom at ``envelope_prior``) so that one part gives a wide band and more parts a narrower
 one. Where the program cuts the band is ``μ·(1 ± max(k·√(1+1/N)·s, margin))``; where it does
-not, ``μ ± (k·√(1+1/N)·s_floor + margin·typical)`` (``s_floor``: the level's spread there).
+not, ``μ ± (k·√(1+1/N)·s_floor + margin·typical)`` (``s_floor``: the level's spread there),
+each widened to its neighbouring bins' limits (one bin of slack along the path).
 :class:`EnvelopeMonitor` compares a running part bin by bin:
 
 * ``air_cut`` (alarm): the reference cuts in the bin (its level at least a quarter of the
@@ -104,8 +105,9 @@ class TeachIn:
         levels = np.full((len(parts), n_bins), np.nan)
         for k, p in enumerate(parts):
             levels[k, : p.level.size] = p.level
-        with np.errstate(invalid="ignore"):
-            mean = np.nanmean(levels, axis=0) if len(parts) else levels[0]
+        counts = np.sum(np.isfinite(levels), axis=0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean = np.where(counts > 0, np.nansum(levels, axis=0) / counts, np.nan)
         self.parts = len(parts)
         self.first = first
         self.mean = mean
@@ -130,7 +132,8 @@ class TeachIn:
         """Lower and upper limit of the level per bin [N].
 
         Where the program cuts, ``μ·(1 ± max(k·√(1+1/N)·s, margin))``; elsewhere
-        ``μ ± (k·√(1+1/N)·s_floor + margin·typical)``.
+        ``μ ± (k·√(1+1/N)·s_floor + margin·typical)``; each widened to its neighbours' limits
+        (one bin of slack along the path).
         """
         cfg = self.config
         k = cfg.envelope_sigma * math.sqrt(1.0 + 1.0 / self.parts)
@@ -138,7 +141,14 @@ class TeachIn:
         mean = np.nan_to_num(self.mean)
         half = np.where(self.cutting, rel * mean,
                         k * self.floor_spread + cfg.envelope_margin * self.typical)  # fmt: skip
-        return mean - half, mean + half
+        # one bin of slack along the path: where the level climbs or falls (entry, exit,
+        # steps) a part a fraction of a bin off along the path must still pass
+        lo, hi = mean - half, mean + half
+        lo[1:] = np.minimum(lo[1:], lo[:-1])
+        lo[:-1] = np.minimum(lo[:-1], (mean - half)[1:])
+        hi[1:] = np.maximum(hi[1:], hi[:-1])
+        hi[:-1] = np.maximum(hi[:-1], (mean + half)[1:])
+        return lo, hi
 
     def check(
         self, process: ProcessInfo, profile: PathProfile | None = None, complete: bool = True

@@ -22,6 +22,18 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
+from cutforce.monitoring._layout import (
+    E_DETECT,
+    E_FLUTE,
+    E_KIND,
+    E_RELATIVE,
+    E_SIGMA,
+    E_SOURCE,
+    E_THRESHOLD,
+    E_TIME,
+    E_VALUE,
+    KIND_BREAKAGE,
+)
 from cutforce.monitoring.chatter import ChatterMonitor
 from cutforce.monitoring.config import DEFAULT_CONFIG, MonitorConfig, ProcessInfo
 from cutforce.monitoring.envelope import EnvelopeMonitor, PartSummary, TeachIn, WearTrend
@@ -29,23 +41,14 @@ from cutforce.monitoring.events import MonitorEvent
 from cutforce.monitoring.overload import OverloadMonitor
 from cutforce.monitoring.path import PathTracker
 from cutforce.monitoring.spindle import check_spindle_speed
-from cutforce.monitoring.teeth import (
-    E_DETECT,
-    E_FLUTE,
-    E_KIND,
-    E_RELATIVE,
-    E_SIGMA,
-    E_THRESHOLD,
-    E_TIME,
-    E_VALUE,
-    KIND_BREAKAGE,
-    ToothMonitor,
-    ToothRecords,
-)  # fmt: skip
+from cutforce.monitoring.teeth import ToothMonitor, ToothRecords
 from cutforce.observers import ForceEstimate, shift_signal
 from cutforce.trace import Trace
 
 __all__ = ["MonitorInput", "MonitorResult", "ToolMonitor", "monitor_estimate", "monitor_input"]
+
+#: What decided a tooth event (the event's ``data["statistic"]``).
+_STATISTIC = {1.0: "tooth gain", 2.0: "force integral", 3.0: "flute pattern", 4.0: "CUSUM"}
 
 
 @dataclass(frozen=True)
@@ -173,7 +176,7 @@ def _tooth_events(rows: NDArray, delay: float) -> list[MonitorEvent]:
             threshold=float(r[E_THRESHOLD]), detail=detail,
             detected_at=float(r[E_DETECT]) + delay,
             data={"flute": flute, "relative": float(r[E_RELATIVE]), "noise": float(r[E_SIGMA]),
-                  "unit": "noise levels"},
+                  "statistic": _STATISTIC.get(float(r[E_SOURCE]), "?"), "unit": "noise levels"},
         ))  # fmt: skip
     return out
 

@@ -15,8 +15,8 @@ Features of tooth ``k`` (flute ``j = k mod z``), all in :class:`ToothRecords`:
 
 * mean ``m_k`` and peak of ``W_k`` (bin resolution);
 * gain ``g_k = ⟨A_k, T⟩/⟨T, T⟩`` with ``A_k = W_k − m_k`` and ``T`` the running mean of the
-  ``A`` (template): the matched-filter estimate of how hard this tooth cut relative to the
-  usual tooth, free of the friction offset that ``m_k`` carries;
+  earlier teeth's ``A`` (template): the matched-filter estimate of how hard this tooth cut
+  relative to the usual tooth, free of the friction offset that ``m_k`` carries;
 * the neighbouring-tooth ratio ``λ_k = g_{k−1}/p_{j−1}`` (the previous tooth against its own
   usual gain ``p``), which carries every change common to all teeth (load, depth, immersion,
   entry and exit);
@@ -30,14 +30,15 @@ Teeth are judged only in steady feed (the table's travel over the last revolutio
 ``steady_feed`` of the revolution before: per revolution, because the cutting force itself
 makes the table speed ripple with the teeth) with every sample valid. The cut is *engaged*
 while the template stands out of the noise that averaging leaves in it and ``σ_r`` is below
-``engaged_noise`` (in an air cut the gains are noise).
+``engaged_noise`` (in an air cut the gains are noise); once engaged, up to twice that.
 
 Chipping
 --------
 Per flute, a two-sided CUSUM of ``z`` (reference κ, threshold h), after ``warmup_revolutions``
 of engaged cutting: a persistent small change of one flute's share. A flute that cuts less
 has chipped; one that cuts more follows a flute that chipped (it removes what that flute
-left). The event time is where the CUSUM's run began, the detection time the end of the
+left); one that lost more than ``breakage_drop`` of its share has broken (reported as a
+breakage). The event time is where the CUSUM's run began, the detection time the end of the
 deciding tooth.
 
 Breakage
@@ -56,12 +57,17 @@ revolution, runout included, so ``E`` is the estimator's noise (averaging three 
 for the reference makes it 1.15 times that of one window rather than 1.41) plus how much the
 load changed in two revolutions — a few per cent at most for depth and width steps, entry and
 exit, which all build up over many revolutions as the tool's circle crosses the edge; feed
-changes are not judged (the feed gate). Breakage when ``E`` falls below
-``−breakage_sigma·σ_E`` (``σ_E`` its running RMS, learned on this cut) and below
-``−breakage_drop·rms(T)`` (a relative loss), while the tooth detectors are armed and the feed
-is steady. Summing the force first keeps the estimate's wide-band noise small while the
-deficit of a broken flute grows with every sample: the alarm can come during the broken
-flute's first missing cut. The event time is where ``E`` fell below ``−3σ_E`` in this excursion.
+changes are not judged (the feed gate). A step of the estimate's offset (the friction
+compensation moving between map bins) would look alike, so the decision is on
+``D(t) = E(t) − E(t − T)``, this deficit against the previous tooth's: common to both for an
+offset step, not for a broken flute (whose neighbour even cuts more). Breakage when ``D``
+falls below ``−breakage_sigma·σ_D`` (``σ_D`` its running RMS, learned on this cut) and ``E``
+below ``−breakage_drop·rms(T)`` (a relative loss), while the tooth detectors are armed and
+the feed is steady (the travel over the last tooth period within ``steady_feed`` of the same
+period a revolution earlier). Summing the force first keeps the estimate's wide-band noise
+small while the deficit of a broken flute grows with every sample: the alarm can come during
+the broken flute's first missing cut. The event time is where ``D`` fell below ``−3σ_D`` in
+this excursion.
 """
 
 from __future__ import annotations
@@ -85,6 +91,7 @@ from cutforce.monitoring._layout import (
     E_KIND,
     E_RELATIVE,
     E_SIGMA,
+    E_SOURCE,
     E_THRESHOLD,
     E_TIME,
     E_VALUE,
@@ -172,6 +179,7 @@ from cutforce.monitoring._layout import (
     S_TPL_N,
     S_TRMS,
     S_X_START,
+    SOURCE_TOOTH,
 )  # fmt: skip
 from cutforce.monitoring.detectors import (
     align,
@@ -248,16 +256,18 @@ def _close_tooth(
         s[S_NOISE] += a_n * (e - s[S_NOISE])
         s[S_NOISE_N] += 1.0
     ring[:] = w
-    # template: running mean of the AC waveforms
+    # the gain against the template of the teeth before (unbiased: in an air cut the noise
+    # of this tooth is not in it), then the template learns this tooth
     tpl = wave[z + 1]
-    a_tpl = max(par[P_A_T], 1.0 / (s[S_TPL_N] + 1.0))
     tt = 0.0
     at = 0.0
     for b in range(m):
         ac = w[b] - mean
-        tpl[b] += a_tpl * (ac - tpl[b])
         tt += tpl[b] * tpl[b]
         at += ac * tpl[b]
+    a_tpl = max(par[P_A_T], 1.0 / (s[S_TPL_N] + 1.0))
+    for b in range(m):
+        tpl[b] += a_tpl * (w[b] - mean - tpl[b])
     s[S_TPL_N] += 1.0
     s[S_CHAIN] += 1.0
     noise = s[S_NOISE]
@@ -291,14 +301,20 @@ def _close_tooth(
     # relative noise, and with it every threshold, follows the load at once
     sigma = math.sqrt(s[S_RVAR]) / trms if s[S_RVAR_N] > 0 else math.inf
     expected = math.nan
-    if s[S_PREV_OK] > 0.0 and s[S_PREV_P] > 0.0:
+    # both flutes' usual gains must be known: a first gain is its own baseline, and the
+    # exact zeros that gives would drag the noise level down
+    known = flute[j, F_COUNT] > 4 and flute[(j - 1) % z, F_COUNT] > 4
+    if s[S_PREV_OK] > 0.0 and s[S_PREV_P] > 0.0 and known:
         expected = p_j * s[S_PREV_G] / s[S_PREV_P]
         resid = gain - expected
         zr = resid / sigma
         row[R_RES] = resid
         row[R_Z] = zr
         learn_variance(s, S_RVAR, S_RVAR_N, (resid * trms) ** 2, par[P_A_N])
-    engaged = s[S_RVAR_N] >= 2 * z and sigma < par[P_ENG]
+    # engaged below engaged_noise, and it stays engaged up to twice that: the breakage it
+    # must report raises the residuals it learns from
+    limit = 2.0 * par[P_ENG] if s[S_ENG] > 0.0 else par[P_ENG]
+    engaged = s[S_RVAR_N] >= 2 * z and sigma < limit
     a_p = max(par[P_A_P], 1.0 / (flute[j, F_COUNT] + 1.0))
     flute[j, F_P] = p_j + a_p * (gain - p_j)
     flute[j, F_COUNT] += 1.0
@@ -334,13 +350,10 @@ def _close_tooth(
     flute[j, F_G] = gain
     if j == 0:
         s[S_REV_T] = s[S_T_START]
-    if s[S_ENG] >= z and j == z - 1:  # a whole engaged revolution: its flute pattern
-        n_ev = chipping_revolution(par, s, flute, trms, n_ev, ev, history)
     if s[S_ENG] > warm and s[S_LATCH] <= 0.0:
         row[R_FLAGS] += FLAG_ARMED
         # breakage seen by the tooth's gain: most of the cut it should have made is missing
-        known = flute[j, F_COUNT] > 4 and flute[(j - 1) % z, F_COUNT] > 4
-        if known and zr < -par[P_KB] and resid < -par[P_BETA] * expected:
+        if zr < -par[P_KB] and resid < -par[P_BETA] * expected:
             e_row = ev[min(n_ev, ev.shape[0] - 1)]  # the caller sizes ev; never past it
             e_row[E_KIND] = KIND_BREAKAGE
             e_row[E_TIME] = s[S_T_START]
@@ -350,8 +363,11 @@ def _close_tooth(
             e_row[E_FLUTE] = j
             e_row[E_RELATIVE] = resid / expected
             e_row[E_SIGMA] = sigma
+            e_row[E_SOURCE] = SOURCE_TOOTH
             n_ev += 1
             latch(par, s, flute)
+    if s[S_ENG] >= z and j == z - 1:  # a whole engaged revolution: its flute pattern
+        n_ev = chipping_revolution(par, s, flute, trms, n_ev, ev, history)
     return n_rec + 1, n_ev
 
 
@@ -359,7 +375,8 @@ def _close_tooth(
 def tooth_kernel(
     time: NDArray, force: NDArray, valid: NDArray, position: NDArray,
     par: NDArray, s: NDArray, wave: NDArray, flute: NDArray, history: NDArray,
-    run_ring: NDArray, q_ring: NDArray, x_ring: NDArray, rec: NDArray, ev: NDArray,
+    run_ring: NDArray, q_ring: NDArray, e_ring: NDArray, x_ring: NDArray, rec: NDArray,
+    ev: NDArray,
 ) -> tuple[int, int]:  # fmt: skip
     """Advance the tooth monitor over one chunk; return (records, events) written.
 
@@ -433,8 +450,8 @@ def tooth_kernel(
             s[S_RUN] = run
             s[S_LAST_BAD] = last_bad
             s[S_PTR] = ptr
-            n_ev = breakage_step(time[i], position[i], par, s, run_ring, q_ring, x_ring,
-                                  ev, n_ev)  # fmt: skip
+            n_ev = breakage_step(time[i], position[i], par, s, run_ring, q_ring, e_ring,
+                                  x_ring, ev, n_ev)  # fmt: skip
     s[S_N] = n
     if force.shape[0] > 0:  # the last sample seen (a tooth may end with it)
         s[S_LAST_X] = position[force.shape[0] - 1]
@@ -552,6 +569,7 @@ class ToothMonitor:
         self._history = np.zeros(LOAD_REVOLUTIONS)
         self._run_ring = np.zeros(self._ring_len)
         self._q_ring = np.zeros(self._dec_len)
+        self._e_ring = np.zeros(self._dec_len)
         self._x_ring = np.zeros(self._dec_len)
 
     def process(
@@ -579,6 +597,6 @@ class ToothMonitor:
         ev = np.empty((2 * cap + 2, N_EV))
         n_rec, n_ev = tooth_kernel(
             time, force, valid, position, self._par, self._s, self._wave, self._flute,
-            self._history, self._run_ring, self._q_ring, self._x_ring, rec, ev,
+            self._history, self._run_ring, self._q_ring, self._e_ring, self._x_ring, rec, ev,
         )  # fmt: skip
         return ToothRecords.from_array(rec[:n_rec]), ev[:n_ev].copy()

@@ -75,8 +75,9 @@ DEFAULT_MONITOR_SPEEDS: tuple[float, ...] = (1000.0, 2000.0, 4000.0, 7000.0, 100
 #: Good parts taught per program before the others are monitored against them.
 TEACH_PARTS = 3
 #: Tool events happen this many revolutions or more into full engagement, and this many
-#: before its end (the monitors need a short warm-up; the detections room to happen).
-EVENT_MARGIN_REVOLUTIONS = (8, 45)
+#: before its end (the monitors arm after a warm-up, see the report; the detections need
+#: room to happen).
+EVENT_MARGIN_REVOLUTIONS = (30, 45)
 #: Depth of the stable chatter-program parts, as a fraction of the analytic limit (the edge
 #: forces make the simulated cut unstable at finite amplitude well below the linear limit).
 STABLE_RATIO = 0.15
@@ -186,7 +187,7 @@ class PartRecord:
 
 
 def _seed(*parts: float) -> int:
-    return int(np.random.SeedSequence([int(round(p)) for p in parts]).generate_state(1)[0])
+    return int(np.random.SeedSequence([round(p) for p in parts]).generate_state(1)[0])
 
 
 def run_program(task: ProgramTask) -> list[PartRecord]:
@@ -296,8 +297,11 @@ def build_tasks(
     breakage_trials: int, chipping_trials: int, chip_trials: int, chatter_trials: int,
     wear_parts: int, seed: int,
 ) -> list[ProgramTask]:  # fmt: skip
-    """The study's tasks (see the module docstring); ``normal_seconds`` is the total time of
-    normal cutting to simulate, spread over speeds and legitimate programs."""
+    """Return the study's tasks (see the module docstring).
+
+    ``normal_seconds`` is the total time of normal cutting to simulate, spread over the
+    speeds and the legitimate programs.
+    """
     rng = np.random.default_rng(seed)
     fz = config.cutting.feed_per_tooth
     z = config.cutting.flutes
@@ -325,13 +329,14 @@ def build_tasks(
                 parts.append(PartSpec("overload", dataclasses.replace(plan, blocks=tuple(
                     dataclasses.replace(b, axial_depth=15.0 * b.axial_depth) for b in plan.blocks)),
                     _seed(seed, speed, 93)))  # fmt: skip
+            task_seed = _seed(seed, speed, len(tasks))
             tasks.append(ProgramTask(**common, spindle_speed=speed, flutes=z,
                                      force_limit=60.0, program=label, idle_plan=plan,
-                                     parts=tuple(parts), seed=_seed(seed, speed, len(tasks))))  # fmt: skip
+                                     parts=tuple(parts), seed=task_seed))  # fmt: skip
         # tool events: their own straight program (the trajectory fits the event margins)
         dur = _event_duration(speed)
-        events = (_event_plans(config, speed, dur, "breakage", [0.0] * breakage_trials, rng)
-                  + _event_plans(config, speed, dur, "chipping", [fz / 3] * chipping_trials, rng))  # fmt: skip
+        events = _event_plans(config, speed, dur, "breakage", [0.0] * breakage_trials, rng)
+        events += _event_plans(config, speed, dur, "chipping", [fz / 3] * chipping_trials, rng)
         for frac in CHIP_FRACTIONS:
             events += _event_plans(config, speed, dur, "chipping", [frac * fz] * chip_trials, rng)
         if events:
@@ -344,8 +349,10 @@ def build_tasks(
             p = {"duration": 0.5, "flutes": 4, "runout": 0.0}
             loud = scenario_plan(config, "chatter", speed, {**p, "depth_ratio": 1.5})
             quiet = scenario_plan(config, "chatter", speed, {**p, "depth_ratio": STABLE_RATIO})
-            parts = [PartSpec("chatter", loud, _seed(seed, speed, 50 + k)) for k in range(chatter_trials)]
-            parts += [PartSpec("stable", quiet, _seed(seed, speed, 60 + k)) for k in range(chatter_trials)]
+            parts = [PartSpec("chatter", loud, _seed(seed, speed, 50 + k))
+                     for k in range(chatter_trials)]  # fmt: skip
+            parts += [PartSpec("stable", quiet, _seed(seed, speed, 60 + k))
+                      for k in range(chatter_trials)]  # fmt: skip
             tasks.append(ProgramTask(**common, spindle_speed=speed, flutes=4, force_limit=2000.0,
                                      program="chatter", idle_plan=loud, parts=tuple(parts),
                                      seed=_seed(seed, speed, 88)))  # fmt: skip
@@ -388,7 +395,7 @@ class MonitoringStudyResult:
     settings: dict[str, Any] = field(default_factory=dict)
 
     def of(self, label: str) -> list[PartRecord]:
-        """Records of one label."""
+        """Return the records of one label."""
         return [r for r in self.records if r.label == label]
 
 
@@ -476,7 +483,7 @@ def monitoring_study(
         "normal_seconds": normal_seconds, "breakage_trials": breakage_trials,
         "chipping_trials": chipping_trials, "chip_trials": chip_trials,
         "chatter_trials": chatter_trials, "wear_parts": wear_parts, "seed": seed,
-        "stage": stage.source, "config": config.to_dict(),
+        "stage": stage.source, "config": config.to_dict(), "stable_ratio": STABLE_RATIO,
     }  # fmt: skip
     return MonitoringStudyResult(records, cfg.name, method, speeds,
                                  time.perf_counter() - t0, settings)  # fmt: skip

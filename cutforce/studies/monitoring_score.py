@@ -18,9 +18,9 @@ __all__ = [
     "DETECTION_WINDOW_REVOLUTIONS",
     "breakage_table",
     "chatter_table",
+    "chattered_normal_parts",
     "chipping_table",
     "false_alarms",
-    "chattered_normal_parts",
     "format_report",
     "normal_parts",
     "smallest_chip",
@@ -160,8 +160,10 @@ def false_alarms(result: MonitoringStudyResult) -> dict[str, Any]:
 
 
 def chatter_table(result: MonitoringStudyResult) -> list[dict[str, Any]]:
-    """Per speed: chatter detection latency from the true onset, frequency error, and chatter
-    alarms on the stable parts (the truth says whether a part chattered)."""
+    """Per speed: chatter latency from the true onset, frequency error, stable-part alarms.
+
+    The simulator's truth says whether a part chattered (onset) and at what frequency.
+    """
     rows = []
     for speed in result.speeds:
         loud = [r for r in result.of("chatter") if r.spindle_speed == speed]
@@ -169,111 +171,128 @@ def chatter_table(result: MonitoringStudyResult) -> list[dict[str, Any]]:
         if not loud and not quiet:
             continue
         lat, err = [], []
-        onset_missing = 0
-        for r in loud:
-            onset = (r.chatter or {}).get("onset")
-            if onset is None:
-                onset_missing += 1
-                continue
+        chattered = [r for r in loud if (r.chatter or {}).get("onset") is not None]
+        for r in chattered:
             hits = [e for e in r.events if e.kind == "chatter"]
             if hits:
-                e = min(hits, key=lambda e: e.detected_at)
-                lat.append(e.detected_at - onset)
-                f_true = r.chatter["frequency"]
-                err.append(abs(e.data["frequency"] / f_true - 1.0) if f_true else math.nan)
-        stable_chatter = sum(
-            1 for r in quiet for e in r.events if e.kind == "chatter"
-        )
-        stable_true = sum(1 for r in quiet if (r.chatter or {}).get("onset") is None)
+                first = min(hits, key=lambda e: e.detected_at)
+                lat.append(first.detected_at - r.chatter["onset"])
+                err.append(abs(first.data["frequency"] / r.chatter["frequency"] - 1.0))
+        limit = loud[0].chatter["stability_limit"] if loud and loud[0].chatter else math.nan
         rows.append({
-            "spindle_speed": speed, "chatter_parts": len(loud), "truth_chattered": len(loud) - onset_missing,
-            "detected": len(lat), "max_latency": max(lat) if lat else math.nan,
+            "spindle_speed": speed, "chatter_parts": len(loud),
+            "truth_chattered": len(chattered), "detected": len(lat),
+            "max_latency": max(lat, default=math.nan),
             "median_latency": float(np.median(lat)) if lat else math.nan,
-            "max_frequency_error": max(err) if err else math.nan,
-            "limit_depth": loud[0].chatter["stability_limit"] if loud and loud[0].chatter else math.nan,
-            "stable_parts": len(quiet), "stable_by_truth": stable_true,
-            "stable_chatter_alarms": stable_chatter,
+            "max_frequency_error": max(err, default=math.nan), "limit_depth": limit,
+            "stable_parts": len(quiet),
+            "stable_by_truth": sum((r.chatter or {}).get("onset") is None for r in quiet),
+            "stable_chatter_alarms": sum(e.kind == "chatter" for r in quiet for e in r.events),
         })  # fmt: skip
     return rows
 
 
+TEACH_IN_CHECKS = (("missing-tool", "air_cut"), ("deep", "envelope"), ("overload", "overload"))
+
+
 def teach_in_table(result: MonitoringStudyResult) -> list[dict[str, Any]]:
-    """Missing tool, deep cut and overload parts: which event came first after teach-in."""
+    """Missing tool, deeper cut and overload parts: whether the expected event came."""
     rows = []
-    for label, kind in (("missing-tool", "air_cut"), ("deep", "envelope"), ("overload", "overload")):
+    for label, kind in TEACH_IN_CHECKS:
         for r in result.of(label):
+            hits = [e for e in r.events if e.kind == kind]
             kinds = sorted({e.kind for e in r.events})
-            first = min((e for e in r.events if e.kind == kind), key=lambda e: e.detected_at,
-                        default=None)  # fmt: skip
             rows.append({"label": label, "spindle_speed": r.spindle_speed, "expected": kind,
-                         "found": first is not None, "kinds": kinds,
-                         "latency": None if first is None else first.detected_at - first.time})  # fmt: skip
+                         "found": bool(hits), "kinds": kinds})  # fmt: skip
     return rows
 
 
 def wear_table(result: MonitoringStudyResult) -> list[dict[str, Any]]:
-    """The wear series: per monitored part the wear events (drift, slope, projection)."""
+    """Return, per part of the wear series, its wear event (drift, projected limit part)."""
     rows = []
     for k, r in enumerate(result.of("wear")):
-        wear = [e for e in r.events if e.kind == "wear"]
-        e = wear[0] if wear else None
-        rows.append({"part": k + 1, "teach": r.teach,
-                     "drift": None if e is None else e.value,
-                     "projected_part": None if e is None else e.data.get("projected_part"),
-                     "other_events": sorted({x.kind for x in r.events if x.kind != "wear"})})  # fmt: skip
+        e = next((x for x in r.events if x.kind == "wear"), None)
+        rows.append({
+            "part": k + 1, "teach": r.teach, "drift": None if e is None else e.value,
+            "projected_part": None if e is None else e.data.get("projected_part"),
+            "other_events": sorted({x.kind for x in r.events if x.kind != "wear"}),
+        })  # fmt: skip
     return rows
 
 
+def _table(head: list[str], rows: list[list[str]]) -> list[str]:
+    out = ["| " + " | ".join(head) + " |", "|" + "---:|" * len(head)]
+    return out + ["| " + " | ".join(row) + " |" for row in rows]
+
+
+def _f(value: float, fmt: str) -> str:
+    return "-" if value is None or not math.isfinite(value) else format(value, fmt)
+
+
 def format_report(result: MonitoringStudyResult) -> str:
-    """All tables as plain text (for the command line and the README)."""
-    lines = [f"monitoring study: preset {result.preset}, estimator {result.method},"
-             f" {len(result.records)} parts, {result.elapsed:.0f} s"]  # fmt: skip
-    lines.append("\nbreakage (latency from the break to the alarm, estimator delay included)")
-    lines.append(" speed  trials  detected  <=1 rev  median rev  max rev  max tooth  early")
-    for r in breakage_table(result):
-        lines.append(f"{r['spindle_speed']:6.0f} {r['trials']:7d} {r['detected']:9d}"
-                     f" {r['within_1_revolution']:8d} {r['median_revolutions']:11.2f}"
-                     f" {r['max_revolutions']:8.2f} {r['max_tooth_periods']:10.2f}"
-                     f" {r['early_alarms']:6d}")  # fmt: skip
-    lines.append("\nchipping of f_z/3")
-    lines.append(" speed  trials  detected  <=3 rev  median rev  max rev  early")
-    for r in chipping_table(result):
-        lines.append(f"{r['spindle_speed']:6.0f} {r['trials']:7d} {r['detected']:9d}"
-                     f" {r['within_3_revolutions']:8d} {r['median_revolutions']:11.2f}"
-                     f" {r['max_revolutions']:8.2f} {r['early_alarms']:6d}")  # fmt: skip
-    lines.append("\nsmallest chip detected (fraction of f_z: detection rate)")
-    for r in smallest_chip(result):
-        rates = "  ".join(f"{f:g}:{v:.0%}" for f, v in r["rates"].items())
-        lines.append(f"{r['spindle_speed']:6.0f}  smallest {r['smallest_fraction']:g}   {rates}")
+    """All tables as markdown (for the command line, the README and the report)."""
+    lines = [f"Monitoring study: preset {result.preset}, estimator {result.method},"
+             f" {len(result.records)} parts, {result.elapsed:.0f} s.", ""]  # fmt: skip
+    lines.append("Breakage (latency from the break to the alarm, estimator delay included):")
+    lines += _table(
+        ["speed", "trials", "detected", "<= 1 rev", "median [rev]", "max [rev]",
+         "max [tooth periods]", "alarms before"],
+        [[f"{r['spindle_speed']:.0f}", str(r["trials"]), str(r["detected"]),
+          str(r["within_1_revolution"]), _f(r["median_revolutions"], ".2f"),
+          _f(r["max_revolutions"], ".2f"), _f(r["max_tooth_periods"], ".2f"),
+          str(r["early_alarms"])] for r in breakage_table(result)],
+    )  # fmt: skip
+    lines += ["", "Chipping of f_z/3:"]
+    lines += _table(
+        ["speed", "trials", "detected", "<= 3 rev", "median [rev]", "max [rev]", "alarms before"],
+        [[f"{r['spindle_speed']:.0f}", str(r["trials"]), str(r["detected"]),
+          str(r["within_3_revolutions"]), _f(r["median_revolutions"], ".2f"),
+          _f(r["max_revolutions"], ".2f"), str(r["early_alarms"])]
+         for r in chipping_table(result)],
+    )  # fmt: skip
+    chips = smallest_chip(result)
+    if chips:
+        fractions = sorted({f for r in chips for f in r["rates"]})
+        lines += ["", f"Chips detected within {DETECTION_WINDOW_REVOLUTIONS} revolutions"
+                      " (share of trials, by radius loss / f_z):"]  # fmt: skip
+        lines += _table(
+            ["speed", *[f"{f:g}" for f in fractions], "smallest always found"],
+            [[f"{r['spindle_speed']:.0f}",
+              *[_f(100 * r["rates"].get(f, math.nan), ".0f") for f in fractions],
+              _f(r["smallest_fraction"], "g")] for r in chips],
+        )  # fmt: skip
     fa = false_alarms(result)
-    lines.append(f"\nnormal cutting: {fa['hours']:.3f} h in {fa['parts']} parts,"
-                 f" {fa['alarms']} alarms {fa['by_kind']}")  # fmt: skip
+    lines += ["", f"Normal cutting: {fa['hours']:.3f} h in {fa['parts']} parts,"
+                  f" {fa['alarms']} alarms {fa['by_kind']}."]  # fmt: skip
     loud = chattered_normal_parts(result)
     if loud:
-        lines.append(f"   ({len(loud)} parts meant as normal chattered by the truth and are not"
-                     f" counted: {sorted({(r.program, r.spindle_speed) for r in loud})})")  # fmt: skip
-    for e in fa["events"][:20]:
-        lines.append(f"   {e['program']} {e['spindle_speed']:.0f}: {e['kind']} at {e['time']:.3f} s"
-                     f" - {e['detail']}")  # fmt: skip
-    lines.append("\nchatter (4-flute slot, 1.5x / 0.3x the analytic limit)")
-    lines.append(" speed  parts  chattered  detected  max latency ms  max f error %  stable  alarms")
-    for r in chatter_table(result):
-        lines.append(f"{r['spindle_speed']:6.0f} {r['chatter_parts']:6d} {r['truth_chattered']:10d}"
-                     f" {r['detected']:9d} {r['max_latency'] * 1e3:15.1f}"
-                     f" {r['max_frequency_error'] * 100:14.2f} {r['stable_by_truth']:4d}/"
-                     f"{r['stable_parts']:<2d} {r['stable_chatter_alarms']:6d}")  # fmt: skip
-    lines.append("\nteach-in checks")
-    for r in teach_in_table(result):
-        lines.append(f"   {r['label']:12s} {r['spindle_speed']:6.0f}: {r['expected']}"
-                     f" {'found' if r['found'] else 'MISSED'} (events {r['kinds']})")  # fmt: skip
-    wear = wear_table(result)
+        where = sorted({(r.program, r.spindle_speed) for r in loud})
+        lines.append(f"({len(loud)} parts meant as normal chattered by the truth and are not"
+                     f" counted: {where}.)")  # fmt: skip
+    lines += [f"- {e['program']} {e['spindle_speed']:.0f}: {e['kind']} at {e['time']:.3f} s,"
+              f" {e['detail']}" for e in fa["events"][:30]]  # fmt: skip
+    lines += ["", "Chatter (4-flute slot at 1.5x the analytic limit; stable parts at"
+                  f" {result.settings.get('stable_ratio', '')}x):"]  # fmt: skip
+    lines += _table(
+        ["speed", "limit [mm]", "chattered", "detected", "max latency [ms]",
+         "max frequency error [%]", "stable (truth)", "alarms on stable"],
+        [[f"{r['spindle_speed']:.0f}", _f(r["limit_depth"] * 1e3, ".2f"),
+          f"{r['truth_chattered']}/{r['chatter_parts']}", str(r["detected"]),
+          _f(r["max_latency"] * 1e3, ".0f"), _f(r["max_frequency_error"] * 100, ".2f"),
+          f"{r['stable_by_truth']}/{r['stable_parts']}", str(r["stable_chatter_alarms"])]
+         for r in chatter_table(result)],
+    )  # fmt: skip
+    lines += ["", "Teach-in checks:"]
+    lines += [f"- {r['label']} {r['spindle_speed']:.0f}: {r['expected']}"
+              f" {'found' if r['found'] else 'MISSED'} (events {r['kinds']})"
+              for r in teach_in_table(result)]  # fmt: skip
+    wear = [r for r in wear_table(result) if not r["teach"]]
     if wear:
-        lines.append("\nwear series (drift of the cutting level over the reference)")
+        lines += ["", "Wear series (cutting level over the reference):"]
         for r in wear:
-            if r["teach"]:
-                continue
-            d = "-" if r["drift"] is None else f"+{r['drift'] * 100:.0f} %"
-            p = r["projected_part"]
-            lines.append(f"   part {r['part']:2d}: {d}"
-                         + ("" if p is None or not math.isfinite(p) else f", limit at part {p:.0f}"))
+            proj = r["projected_part"]
+            known = proj is not None and math.isfinite(proj)
+            tail = f", limit at part {proj:.0f}" if known else ""
+            drift = "-" if r["drift"] is None else f"+{r['drift'] * 100:.0f} %{tail}"
+            lines.append(f"- part {r['part']}: {drift}")
     return "\n".join(lines)
