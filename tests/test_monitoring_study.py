@@ -65,5 +65,5 @@ def test_teach_in_finds_missing_tool_deeper_cut_and_overload(study) -> None:
 def test_records_serialise_and_the_report_reads(study) -> None:
     json.dumps([r.to_dict() for r in study.records])
     text = format_report(study)
-    assert "breakage" in text
-    assert "normal cutting" in text
+    for heading in ("Breakage", "Normal cutting", "Chatter", "Teach-in checks", "Wear series"):
+        assert heading in text

@@ -1,26 +1,27 @@
 """Layout of the tooth monitor's numba arrays: parameters, state, outputs (no logic here).
 
-Shared by :mod:`cutforce.monitoring.teeth` (the per-sample loop and the tooth windows) and
+Shared by :mod:`cutforce.monitoring.teeth` (the per-sample loop),
+:mod:`cutforce.monitoring.tooth_window` (closing a tooth window) and
 :mod:`cutforce.monitoring.detectors` (breakage and chipping decisions). Numba freezes these
 module-level integers as compile-time constants.
 """
 
 # -- parameters -------------------------------------------------------------------------------
 (P_BIN_RATE, P_Z, P_M, P_A_T, P_A_P, P_A_N, P_WARM, P_ENG, P_STEADY, P_KB, P_BETA,
- P_KAPPA, P_H, P_LATCH, P_TOOTH, P_REV, P_A_D, P_DECIM, P_LOAD) = range(19)  # fmt: skip
-N_PAR = 19
+ P_KAPPA, P_H, P_LATCH, P_TOOTH, P_REV, P_A_D, P_DECIM, P_LOAD, P_BLOAD) = range(20)  # fmt: skip
+N_PAR = 20
 
 # -- scalar state -----------------------------------------------------------------------------
 (S_N, S_BIN, S_SUM, S_CNT, S_BAD, S_T_START, S_X_START, S_TBINS, S_TBAD, S_SHIFT,
  S_CHAIN, S_ENG, S_NOISE, S_NOISE_N, S_RVAR, S_RVAR_N, S_PREV_G, S_PREV_P, S_PREV_OK,
  S_OKRUN, S_LATCH, S_D_T, S_LAST_X, S_LAST_T, S_TPL_N, S_ALIGNED, S_TRMS, S_DIR,
  S_RUN, S_LAST_BAD, S_DVAR, S_DVAR_N, S_PTR, S_DPTR, S_PAT_N, S_YVAR, S_YVAR_N, S_NEG_N,
- S_REV_T, S_SETTLED, S_SKIP) = range(41)  # fmt: skip
-N_STATE = 41
+ S_REV_T, S_SETTLED, S_SKIP, S_LOAD) = range(42)  # fmt: skip
+N_STATE = 42
 
 # -- per-flute state --------------------------------------------------------------------------
-F_P, F_G, F_U, F_CUSUM, F_CUSUM_T, F_COUNT, F_FEED, F_REV = range(8)
-N_FLUTE = 8
+F_P, F_G, F_U, F_CUSUM, F_CUSUM_T, F_COUNT, F_FEED, F_REV, F_Z1, F_D1, F_T1, F_R2 = range(12)
+N_FLUTE = 12
 
 # -- outputs ----------------------------------------------------------------------------------
 (R_T0, R_T1, R_X, R_FEED, R_MEAN, R_PEAK, R_GAIN, R_RES, R_Z, R_LEVEL, R_NOISE, R_FLAGS,
@@ -31,8 +32,9 @@ FLAG_STEADY, FLAG_ENGAGED, FLAG_ARMED = 1, 2, 4
  E_SOURCE) = range(9)  # fmt: skip
 N_EV = 9
 #: Which statistic decided (E_SOURCE): the tooth's gain, the force integral, the flute
-#: pattern of a revolution, the chipping CUSUM.
-SOURCE_TOOTH, SOURCE_INTEGRAL, SOURCE_PATTERN, SOURCE_CUSUM = 1.0, 2.0, 3.0, 4.0
+#: pattern of a revolution, the chipping CUSUM, the flute's tooth gains of two revolutions.
+SOURCE_TOOTH, SOURCE_INTEGRAL, SOURCE_PATTERN, SOURCE_CUSUM, SOURCE_TEETH = (
+    1.0, 2.0, 3.0, 4.0, 5.0)  # fmt: skip
 KIND_BREAKAGE, KIND_CHIPPING = 1.0, 2.0
 #: Revolutions over which the load must hold still for the chipping CUSUM to run ...
 LOAD_REVOLUTIONS = 4

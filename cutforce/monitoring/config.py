@@ -87,6 +87,10 @@ class MonitorConfig:
         cent never alarm).
     breakage_memory : float
         Memory [revolutions] of the noise level of ``E``.
+    breakage_load : float
+        ... while the template's RMS (the load) changed by less than this fraction over the
+        last four revolutions: on entry, exit and depth or width steps a flute's share moves
+        on its own (a breakage barely moves the template: the next flute takes the chip).
     steady_load : float
         Chipping is judged only while the template's RMS (the load) stays within this
         fraction over four revolutions; during load changes the flute pattern is re-learned.
@@ -158,6 +162,7 @@ class MonitorConfig:
     breakage_sigma: float = 5.5
     breakage_drop: float = 0.6
     breakage_memory: float = 16.0
+    breakage_load: float = 0.1
     steady_load: float = 0.03
     chipping_reference: float = 1.0
     chipping_threshold: float = 12.0

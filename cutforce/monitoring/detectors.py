@@ -27,6 +27,7 @@ from cutforce.monitoring._layout import (
     F_CUSUM_T,
     F_G,
     F_U,
+    F_Z1,
     KIND_BREAKAGE,
     KIND_CHIPPING,
     LOAD_REVOLUTIONS,
@@ -36,6 +37,7 @@ from cutforce.monitoring._layout import (
     P_A_P,
     P_BETA,
     P_BIN_RATE,
+    P_BLOAD,
     P_DECIM,
     P_H,
     P_KAPPA,
@@ -57,6 +59,7 @@ from cutforce.monitoring._layout import (
     S_LAST_BAD,
     S_LAST_T,
     S_LATCH,
+    S_LOAD,
     S_N,
     S_NEG_N,
     S_PAT_N,
@@ -107,6 +110,7 @@ def latch(par: NDArray, s: NDArray, flute: NDArray) -> None:
     """After an event: re-learn before the next decision."""
     s[S_LATCH] = par[P_LATCH]
     flute[:, F_CUSUM] = 0.0
+    flute[:, F_Z1] = math.nan
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -122,7 +126,9 @@ def chipping_revolution(
     held while any CUSUM runs, so that a chip stands out until it is reported, and the noise
     level learns only in control. A flute that lost more than ``breakage_drop`` of its usual
     share in this revolution, by more than ``breakage_sigma`` noise levels, is reported as
-    broken at once, whatever the load did (a breakage changes the load itself).
+    broken at once, while the load held within ``breakage_load`` (a breakage barely moves
+    it: the next flute takes the chip). The noise level is learned in gain units (the
+    shares' noise grows as the revolution's mean gain falls, on an exit for instance).
     """
     z = flute.shape[0]
     mean = 0.0
@@ -134,13 +140,17 @@ def chipping_revolution(
     # shares are judged only while the revolution cut most of what the template says (a
     # broken flute of two leaves a half): as a cut fades out the gains are mostly noise
     if (mean > MIN_SHARE and s[S_PAT_N] >= par[P_WARM] / z and s[S_ENG] > par[P_WARM]
-            and s[S_LATCH] <= 0.0 and s[S_YVAR_N] >= par[P_WARM]):  # fmt: skip
-        sigma = math.sqrt(s[S_YVAR]) / trms
+            and s[S_LATCH] <= 0.0 and s[S_YVAR_N] >= par[P_WARM]
+            and s[S_LOAD] <= par[P_BLOAD]):  # fmt: skip
+        sigma = math.sqrt(s[S_YVAR]) / (trms * mean)
         for c in range(z):
             prev = (c - 1) % z
             e_c = flute[c, F_G] / mean - flute[c, F_U]
             y = flute[prev, F_G] / mean - flute[prev, F_U] - e_c
-            if y > par[P_KB] * sigma and -e_c > par[P_BETA] * flute[c, F_U]:
+            # a broken flute's share goes to the next one: y = 2·u_c, which must be able to
+            # pass the threshold for the test to mean anything
+            powered = 2.0 * flute[c, F_U] > par[P_KB] * sigma
+            if powered and y > par[P_KB] * sigma and -e_c > par[P_BETA] * flute[c, F_U]:
                 e_row = ev[min(n_ev, ev.shape[0] - 1)]  # the caller sizes ev; never past it
                 e_row[E_KIND] = KIND_BREAKAGE
                 e_row[E_TIME] = s[S_REV_T]
@@ -156,7 +166,9 @@ def chipping_revolution(
     k_hist = int(s[S_PAT_N]) % history.shape[0]
     old = history[k_hist]  # the template RMS LOAD_REVOLUTIONS ago
     history[k_hist] = trms
-    steady = s[S_PAT_N] >= history.shape[0] and abs(trms - old) <= par[P_LOAD] * trms
+    full = s[S_PAT_N] >= history.shape[0]
+    s[S_LOAD] = abs(trms - old) / trms if full else math.inf
+    steady = full and s[S_LOAD] <= par[P_LOAD]
     # after a load change the pattern settles before it is judged (it followed with a lag)
     s[S_SETTLED] = s[S_SETTLED] + 1.0 if steady else 0.0
     settling = s[S_SETTLED] < SETTLE_REVOLUTIONS
@@ -172,9 +184,9 @@ def chipping_revolution(
                 prev = (c - 1) % z
                 y = (flute[prev, F_G] / mean - flute[prev, F_U]
                      - flute[c, F_G] / mean + flute[c, F_U])  # fmt: skip
-                learn_variance(s, S_YVAR, S_YVAR_N, (y * trms) ** 2, par[P_A_N])
+                learn_variance(s, S_YVAR, S_YVAR_N, (y * mean * trms) ** 2, par[P_A_N])
     elif learned and s[S_ENG] > par[P_WARM]:
-        sigma = math.sqrt(s[S_YVAR]) / trms if s[S_YVAR_N] > 0 else math.inf
+        sigma = math.sqrt(s[S_YVAR]) / (trms * mean) if s[S_YVAR_N] > 0 else math.inf
         for c in range(z):
             # flute c cut less than its usual share and the one after it, c − 1, more
             prev = (c - 1) % z
@@ -183,7 +195,7 @@ def chipping_revolution(
             y = e_p - e_c
             zc = y / sigma
             if not running:  # the noise level learns in control only
-                learn_variance(s, S_YVAR, S_YVAR_N, (y * trms) ** 2, par[P_A_N])
+                learn_variance(s, S_YVAR, S_YVAR_N, (y * mean * trms) ** 2, par[P_A_N])
             if s[S_LATCH] > 0.0 or s[S_YVAR_N] < par[P_WARM]:
                 continue
             up = flute[c, F_CUSUM] + zc - par[P_KAPPA]
@@ -280,7 +292,7 @@ def breakage_step(
     d = e - ago(e_ring, dptr, tooth / step)
     learned = s[S_DVAR_N] >= 2.0 * par[P_WARM] * tooth / step  # two warm-ups of D values
     var = s[S_DVAR]
-    if learned and s[S_ENG] > par[P_WARM] and s[S_LATCH] <= 0.0:
+    if learned and s[S_ENG] > par[P_WARM] and s[S_LATCH] <= 0.0 and s[S_LOAD] <= par[P_BLOAD]:
         if d * d > 9.0 * var and d < 0.0:  # a deficit: where it began
             if math.isnan(s[S_D_T]):
                 s[S_D_T] = t

@@ -6,11 +6,14 @@ completely. A part is the mean level per path bin (``path_bin`` of path length,
 :mod:`cutforce.monitoring.path`): a :class:`PartSummary`.
 
 :class:`TeachIn` learns ``N`` good parts of one program: per bin the mean level ``μ``, and one
-relative spread pooled over all cutting bins and parts, shrunk towards a prior (``ν₀`` degrees
-of freedom at ``envelope_prior``) so that one part gives a wide band and more parts a narrower
-one. Where the program cuts the band is ``μ·(1 ± max(k·√(1+1/N)·s, margin))``; where it does
-not, ``μ ± (k·√(1+1/N)·s_floor + margin·typical)`` (``s_floor``: the level's spread there),
-each widened to its neighbouring bins' limits (one bin of slack along the path).
+relative spread ``s`` pooled over all cutting bins and parts, shrunk towards a prior (``ν₀``
+degrees of freedom at ``envelope_prior``) so that one part gives a wide band and more parts a
+narrower one, and the level's noise floor ``s_floor`` (its spread where the program does not
+cut). Each bin's spread ``s_b`` is the model ``√((s·μ)² + s_floor²)`` (``s_floor`` where it
+does not cut) shrunk towards the bin's own variance over the parts. Where the program cuts
+the band is ``μ ± max(k·√(1+1/N)·s_b, margin·μ)``; where it does not,
+``μ ± (k·√(1+1/N)·s_b + margin·typical)``; each widened to its neighbouring bins' limits
+(one bin of slack along the path).
 :class:`EnvelopeMonitor` compares a running part bin by bin:
 
 * ``air_cut`` (alarm): the reference cuts in the bin (its level at least a quarter of the
@@ -37,10 +40,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cutforce.io.atomic import atomic_write_text
+from cutforce.monitoring._layout import FLAG_STEADY
 from cutforce.monitoring.config import MonitorConfig, ProcessInfo
 from cutforce.monitoring.events import MonitorEvent
 from cutforce.monitoring.path import PathProfile
-from cutforce.monitoring.teeth import FLAG_STEADY, ToothRecords
+from cutforce.monitoring.teeth import ToothRecords
 
 __all__ = ["EnvelopeMonitor", "PartSummary", "TeachIn", "WearTrend"]
 
@@ -127,20 +131,42 @@ class TeachIn:
         self.floor_spread = math.sqrt(
             (nu0 * floor_prior**2 + float(np.sum(floor**2))) / (nu0 + floor_dof)
         )
+        # the floor enters the cutting bins' model only as measured (its prior is for the
+        # bins that do not cut)
+        self.bin_spread = self._bin_spread(levels, counts,
+                                           self.floor_spread if floor_dof > 0 else 0.0)
+
+    def _bin_spread(self, levels: NDArray, counts: NDArray, floor: float) -> NDArray:
+        """Per-bin spread [N]: the pooled model shrunk towards each bin's own variance.
+
+        The model is ``√((s·μ)² + s_floor²)`` where the program cuts (relative spread plus
+        the level's noise floor, which matters where the level is small: entries, exits)
+        and ``s_floor`` elsewhere; a bin's own variance over the good parts (``N − 1``
+        degrees of freedom) counts against the model's ``ν₀`` — a bin that varied from part
+        to part (the estimator's start, a transition) gets a wider band.
+        """
+        mean = np.nan_to_num(self.mean)
+        model2 = np.where(self.cutting, (self.spread * mean) ** 2 + floor**2,
+                          self.floor_spread**2)  # fmt: skip
+        dof = np.maximum(counts - 1, 0).astype(float)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            own = np.where(dof > 0, np.nansum((levels - self.mean) ** 2, axis=0) / dof, 0.0)
+        nu0 = self.config.envelope_prior_weight
+        return np.sqrt((nu0 * model2 + dof * own) / (nu0 + dof))
 
     def band(self) -> tuple[NDArray, NDArray]:
         """Lower and upper limit of the level per bin [N].
 
-        Where the program cuts, ``μ·(1 ± max(k·√(1+1/N)·s, margin))``; elsewhere
-        ``μ ± (k·√(1+1/N)·s_floor + margin·typical)``; each widened to its neighbours' limits
-        (one bin of slack along the path).
+        Where the program cuts, ``μ ± max(k·√(1+1/N)·s_b, margin·μ)``; elsewhere
+        ``μ ± (k·√(1+1/N)·s_b + margin·typical)`` (``s_b``: the bin's spread); each widened
+        to its neighbours' limits (one bin of slack along the path).
         """
         cfg = self.config
         k = cfg.envelope_sigma * math.sqrt(1.0 + 1.0 / self.parts)
-        rel = max(k * self.spread, cfg.envelope_margin)
         mean = np.nan_to_num(self.mean)
-        half = np.where(self.cutting, rel * mean,
-                        k * self.floor_spread + cfg.envelope_margin * self.typical)  # fmt: skip
+        spread = k * self.bin_spread
+        half = np.where(self.cutting, np.maximum(spread, cfg.envelope_margin * mean),
+                        spread + cfg.envelope_margin * self.typical)  # fmt: skip
         # one bin of slack along the path: where the level climbs or falls (entry, exit,
         # steps) a part a fraction of a bin off along the path must still pass
         lo, hi = mean - half, mean + half
@@ -193,6 +219,7 @@ class TeachIn:
             "mean": [None if not math.isfinite(v) else float(v) for v in self.mean],
             "spread": self.spread,
             "floor_spread": self.floor_spread,
+            "bin_spread": [float(v) for v in self.bin_spread],
         }
 
     def save(self, path: str | os.PathLike[str]) -> Path:
@@ -214,6 +241,7 @@ class TeachIn:
         ref.parts = int(data["parts"])
         ref.spread = float(data["spread"])
         ref.floor_spread = float(data["floor_spread"])
+        ref.bin_spread = np.asarray(data["bin_spread"], dtype=float)
         return ref
 
 
@@ -300,7 +328,7 @@ class EnvelopeMonitor:
 
     def _close(self, b: int, now: float) -> list[MonitorEvent]:
         ref = self.reference
-        if ref is None or b >= min(ref.mean.size, self._count.size) or self._count[b] == 0:
+        if ref is None or b >= min(ref.mean.size, self._count.size) or not self._full(b):
             return []
         level = self._sum[b] / self._count[b]
         mu = ref.mean[b]
@@ -343,12 +371,20 @@ class EnvelopeMonitor:
         self._open = -1
         return out
 
+    def _full(self, b: int) -> bool:
+        """Whether bin ``b`` holds a revolution of steady teeth.
+
+        A mean of fewer (the path's first and last bins, an acceleration) is too noisy to be
+        judged or taught.
+        """
+        return bool(self._count[b] >= self.info.flutes)
+
     def levels(self) -> NDArray:
-        """Mean level per path bin so far [N] (NaN where no steady tooth)."""
+        """Mean level per path bin so far [N] (NaN: less than a revolution of steady teeth)."""
         n = self._last + 1
         with np.errstate(invalid="ignore", divide="ignore"):
             out = self._sum[:n] / self._count[:n]
-        return np.where(self._count[:n] > 0, out, np.nan)
+        return np.where(self._count[:n] >= self.info.flutes, out, np.nan)
 
 
 class WearTrend:

@@ -48,7 +48,8 @@ from cutforce.trace import Trace
 __all__ = ["MonitorInput", "MonitorResult", "ToolMonitor", "monitor_estimate", "monitor_input"]
 
 #: What decided a tooth event (the event's ``data["statistic"]``).
-_STATISTIC = {1.0: "tooth gain", 2.0: "force integral", 3.0: "flute pattern", 4.0: "CUSUM"}
+_STATISTIC = {1.0: "tooth gain", 2.0: "force integral", 3.0: "flute pattern", 4.0: "CUSUM",
+              5.0: "tooth gain, two revolutions"}
 
 
 @dataclass(frozen=True)

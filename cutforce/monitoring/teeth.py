@@ -43,9 +43,17 @@ deciding tooth.
 
 Breakage
 --------
-By the tooth's gain, at the end of each armed tooth: ``z_k < −breakage_sigma`` and
-``r_k < −breakage_drop·p_j·λ_k`` (the tooth lost most of the cut it should have made); the
-gains see the waveform, which at low speed carries the most information per tooth. And every
+Breakage is judged while the load holds (the template's RMS within ``breakage_load`` over
+the last four revolutions: a breakage barely moves it, while on entry, exit and steps each
+flute's share moves on its own), and each test only where it has the power to see a broken
+flute (the loss of the flute's usual cut would cross its threshold; below that only noise
+could). By the tooth's gain, at the end of each armed tooth: ``z_k < −breakage_sigma`` and
+``r_k < −breakage_drop·p_j·λ_k`` (the tooth lost most of the cut it should have made), or the
+same over the flute's last two teeth, ``(z_k + z_{k−z})/√2`` and the mean loss — a breakage
+stays, noise does not; ``σ_r`` learns each residual a revolution late, so that the broken
+flute's first residual is not in the noise level its second one is judged by. The gains see
+the waveform, which at low speed carries the most information per tooth. Once per revolution
+on the flute pattern (:func:`~cutforce.monitoring.detectors.chipping_revolution`). And every
 ``BREAKAGE_DECIMATION`` samples on the force integral (which at high speed averages the
 estimator's wide-band noise best): ``S(t)``, the force summed over the last tooth period
 ``T``, against the mean of the same sums 1, 2 and 3 revolutions earlier,
@@ -84,27 +92,9 @@ from cutforce.monitoring.config import MonitorConfig, ProcessInfo
 __all__ = ["ToothMonitor", "ToothRecords"]
 
 from cutforce.monitoring._layout import (
-    ALIGN_MARGIN,
     BREAKAGE_DECIMATION,
-    E_DETECT,
-    E_FLUTE,
-    E_KIND,
-    E_RELATIVE,
-    E_SIGMA,
-    E_SOURCE,
-    E_THRESHOLD,
-    E_TIME,
-    E_VALUE,
-    F_COUNT,
-    F_CUSUM,
-    F_FEED,
-    F_G,
-    F_P,
-    F_REV,
-    FLAG_ARMED,
-    FLAG_ENGAGED,
-    FLAG_STEADY,
-    KIND_BREAKAGE,
+    F_R2,
+    F_Z1,
     LOAD_REVOLUTIONS,
     N_EV,
     N_FLUTE,
@@ -117,6 +107,7 @@ from cutforce.monitoring._layout import (
     P_A_T,
     P_BETA,
     P_BIN_RATE,
+    P_BLOAD,
     P_DECIM,
     P_ENG,
     P_H,
@@ -130,245 +121,31 @@ from cutforce.monitoring._layout import (
     P_TOOTH,
     P_WARM,
     P_Z,
-    R_FEED,
     R_FLAGS,
     R_FLUTE,
-    R_GAIN,
-    R_LEVEL,
-    R_MEAN,
-    R_NOISE,
-    R_PEAK,
-    R_RES,
-    R_T0,
-    R_T1,
-    R_X,
-    R_Z,
     REFERENCE_REVOLUTIONS,
-    S_ALIGNED,
     S_BAD,
     S_BIN,
-    S_CHAIN,
     S_CNT,
     S_D_T,
     S_DIR,
     S_DPTR,
-    S_ENG,
     S_LAST_BAD,
     S_LAST_T,
     S_LAST_X,
-    S_LATCH,
+    S_LOAD,
     S_N,
-    S_NOISE,
-    S_NOISE_N,
-    S_OKRUN,
-    S_PAT_N,
-    S_PREV_G,
-    S_PREV_OK,
-    S_PREV_P,
     S_PTR,
-    S_REV_T,
     S_RUN,
-    S_RVAR,
-    S_RVAR_N,
     S_SHIFT,
-    S_SKIP,
     S_SUM,
     S_T_START,
     S_TBAD,
     S_TBINS,
-    S_TPL_N,
-    S_TRMS,
     S_X_START,
-    SOURCE_TOOTH,
 )  # fmt: skip
-from cutforce.monitoring.detectors import (
-    align,
-    breakage_step,
-    chipping_revolution,
-    latch,
-    learn_variance,
-)  # fmt: skip
-
-
-@numba.njit(cache=True, error_model="numpy")
-def _close_tooth(
-    k_abs: int, par: NDArray, s: NDArray, wave: NDArray, flute: NDArray, history: NDArray,
-    rec: NDArray, n_rec: int, ev: NDArray, n_ev: int,
-) -> tuple[int, int]:  # fmt: skip
-    z = int(par[P_Z])
-    m = int(par[P_M])
-    j = k_abs % z
-    if s[S_SKIP] > 0.0:  # cut short by a boundary move: not a tooth, and no gap in the cut
-        s[S_SKIP] = 0.0
-        return n_rec, n_ev
-    feed = s[S_LAST_X] - s[S_X_START]
-    afeed = abs(feed)
-    ok = s[S_TBAD] == 0.0 and s[S_TBINS] == m and afeed > 0.0
-    # steady feed: the travel over the last revolution (z teeth) against the one before;
-    # per revolution, because the cutting force itself makes the table speed ripple with
-    # the teeth (±20 % at 1000 min^-1), the more so with a broken flute
-    s[S_OKRUN] = s[S_OKRUN] + 1.0 if ok else 0.0  # consecutive complete teeth
-    flute[j, F_FEED] = afeed
-    rev = 0.0
-    for q in range(z):
-        rev += flute[q, F_FEED]
-    prev_rev = flute[j, F_REV]  # the same sum, z teeth ago
-    flute[j, F_REV] = rev
-    steady = (
-        s[S_OKRUN] >= 2 * z
-        and abs(rev - prev_rev) <= par[P_STEADY] * max(rev, prev_rev)
-    )
-    if n_rec >= rec.shape[0]:
-        return n_rec, n_ev  # cannot happen with the capacity process() gives; never write past
-    row = rec[n_rec]
-    row[:] = math.nan
-    row[R_T0] = s[S_T_START]
-    row[R_T1] = s[S_LAST_T]
-    row[R_X] = s[S_LAST_X]
-    row[R_FEED] = feed
-    row[R_FLAGS] = 0.0
-    row[R_FLUTE] = j
-    if not steady:
-        if not ok:
-            s[S_CHAIN] = 0.0
-        s[S_ENG] = 0.0
-        s[S_PREV_OK] = 0.0
-        return n_rec + 1, n_ev
-    direction = 1.0 if feed > 0 else -1.0
-    w = wave[0]
-    mean = 0.0
-    peak = -math.inf
-    for b in range(m):
-        w[b] *= direction
-        mean += w[b]
-        peak = max(peak, w[b])
-    mean /= m
-    # bin noise from the same flute one revolution earlier: var(W_k − W_{k−z}) = 2 σ_b²
-    ring = wave[1 + j]
-    if s[S_CHAIN] >= z:
-        e = 0.0
-        for b in range(m):
-            e += (w[b] - ring[b]) ** 2
-        e *= 0.5 / m
-        if s[S_NOISE_N] > 10 and e > 16.0 * s[S_NOISE]:
-            e = 16.0 * s[S_NOISE]  # a breakage or a burst must not swamp the noise estimate
-        a_n = max(par[P_A_N], 1.0 / (s[S_NOISE_N] + 1.0))
-        s[S_NOISE] += a_n * (e - s[S_NOISE])
-        s[S_NOISE_N] += 1.0
-    ring[:] = w
-    # the gain against the template of the teeth before (unbiased: in an air cut the noise
-    # of this tooth is not in it), then the template learns this tooth
-    tpl = wave[z + 1]
-    tt = 0.0
-    at = 0.0
-    for b in range(m):
-        ac = w[b] - mean
-        tt += tpl[b] * tpl[b]
-        at += ac * tpl[b]
-    a_tpl = max(par[P_A_T], 1.0 / (s[S_TPL_N] + 1.0))
-    for b in range(m):
-        tpl[b] += a_tpl * (w[b] - mean - tpl[b])
-    s[S_TPL_N] += 1.0
-    s[S_CHAIN] += 1.0
-    noise = s[S_NOISE]
-    row[R_MEAN] = mean
-    row[R_PEAK] = peak
-    row[R_NOISE] = math.sqrt(noise) if s[S_NOISE_N] > 0 else math.nan
-    row[R_FLAGS] = FLAG_STEADY
-    s[S_DIR] = direction
-    # the template is the cut only where it stands out of what averaging noise leaves in it:
-    # an EWMA of waveforms of bin noise σ_b has RMS σ_b·sqrt(α/(2 − α))
-    a_t = par[P_A_T]
-    floor = 3.0 * math.sqrt(noise * a_t / (2.0 - a_t))
-    if not tt > 0.0:
-        s[S_PREV_OK] = 0.0
-        return n_rec + 1, n_ev
-    trms = math.sqrt(tt / m)
-    gain = at / tt
-    row[R_GAIN] = gain
-    row[R_LEVEL] = gain * trms  # zero on average in an air cut: the envelopes need it there
-    if not (s[S_NOISE_N] > 0 and tt / m > floor * floor):
-        s[S_PREV_OK] = 0.0
-        s[S_ENG] = 0.0
-        return n_rec + 1, n_ev
-    s[S_TRMS] = trms
-    warm = par[P_WARM]
-    # gain residual against the neighbouring tooth: r = g_k − p_j·g_{k−1}/p_{j−1}
-    p_j = flute[j, F_P] if flute[j, F_COUNT] > 0 else gain
-    resid = math.nan
-    zr = math.nan
-    # the residual's noise in newtons (r·rms(T)) is the estimator's, whatever the load: the
-    # relative noise, and with it every threshold, follows the load at once
-    sigma = math.sqrt(s[S_RVAR]) / trms if s[S_RVAR_N] > 0 else math.inf
-    expected = math.nan
-    # both flutes' usual gains must be known: a first gain is its own baseline, and the
-    # exact zeros that gives would drag the noise level down
-    known = flute[j, F_COUNT] > 4 and flute[(j - 1) % z, F_COUNT] > 4
-    if s[S_PREV_OK] > 0.0 and s[S_PREV_P] > 0.0 and known:
-        expected = p_j * s[S_PREV_G] / s[S_PREV_P]
-        resid = gain - expected
-        zr = resid / sigma
-        row[R_RES] = resid
-        row[R_Z] = zr
-        learn_variance(s, S_RVAR, S_RVAR_N, (resid * trms) ** 2, par[P_A_N])
-    # engaged below engaged_noise, and it stays engaged up to twice that: the breakage it
-    # must report raises the residuals it learns from
-    limit = 2.0 * par[P_ENG] if s[S_ENG] > 0.0 else par[P_ENG]
-    engaged = s[S_RVAR_N] >= 2 * z and sigma < limit
-    a_p = max(par[P_A_P], 1.0 / (flute[j, F_COUNT] + 1.0))
-    flute[j, F_P] = p_j + a_p * (gain - p_j)
-    flute[j, F_COUNT] += 1.0
-    s[S_PREV_G] = gain
-    s[S_PREV_P] = p_j
-    s[S_PREV_OK] = 1.0
-    if s[S_LATCH] > 0.0:
-        s[S_LATCH] -= 1.0
-    if not engaged:
-        s[S_ENG] = 0.0
-        flute[:, F_CUSUM] = 0.0
-        return n_rec + 1, n_ev
-    s[S_ENG] += 1.0
-    row[R_FLAGS] = FLAG_STEADY + FLAG_ENGAGED
-    if j == z - 1 and s[S_ENG] >= 2 * z:
-        # keep the tooth boundary where one flute's cut ends and the next one's begins (the
-        # template's largest jump); the engagement changes on entry, exit and width steps
-        shift = align(wave, z, m)
-        tpl = wave[z + 1]
-        if shift != 0 and abs(tpl[shift] - tpl[shift - 1]) > ALIGN_MARGIN * abs(tpl[0] - tpl[-1]):
-            s[S_SHIFT] += shift
-            for r_ in range(1, z + 2):
-                wave[r_] = np.roll(wave[r_], -shift)
-            # what was learned per flute belonged to the old windows
-            flute[:, F_COUNT] = 0.0
-            flute[:, F_CUSUM] = 0.0
-            s[S_PAT_N] = 0.0
-            s[S_CHAIN] = 0.0
-            s[S_PREV_OK] = 0.0
-            s[S_SKIP] = 1.0  # the tooth in progress has the wrong boundaries: drop it only
-            s[S_ALIGNED] += 1.0
-            return n_rec + 1, n_ev
-    flute[j, F_G] = gain
-    if j == 0:
-        s[S_REV_T] = s[S_T_START]
-    if s[S_ENG] > warm and s[S_LATCH] <= 0.0:
-        row[R_FLAGS] += FLAG_ARMED
-        # breakage seen by the tooth's gain: most of the cut it should have made is missing
-        if zr < -par[P_KB] and resid < -par[P_BETA] * expected:
-            e_row = ev[min(n_ev, ev.shape[0] - 1)]  # the caller sizes ev; never past it
-            e_row[E_KIND] = KIND_BREAKAGE
-            e_row[E_TIME] = s[S_T_START]
-            e_row[E_DETECT] = s[S_LAST_T]
-            e_row[E_VALUE] = zr
-            e_row[E_THRESHOLD] = -par[P_KB]
-            e_row[E_FLUTE] = j
-            e_row[E_RELATIVE] = resid / expected
-            e_row[E_SIGMA] = sigma
-            e_row[E_SOURCE] = SOURCE_TOOTH
-            n_ev += 1
-            latch(par, s, flute)
-    if s[S_ENG] >= z and j == z - 1:  # a whole engaged revolution: its flute pattern
-        n_ev = chipping_revolution(par, s, flute, trms, n_ev, ev, history)
-    return n_rec + 1, n_ev
+from cutforce.monitoring.detectors import breakage_step
+from cutforce.monitoring.tooth_window import close_tooth
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -426,7 +203,7 @@ def tooth_kernel(
                 else:
                     s[S_TBAD] = 1.0
                 if pos == m - 1:
-                    n_rec, n_ev = _close_tooth(rel // m, par, s, wave, flute, history, rec,
+                    n_rec, n_ev = close_tooth(rel // m, par, s, wave, flute, history, rec,
                                                n_rec, ev, n_ev)  # fmt: skip
                     direction = s[S_DIR] if s[S_DIR] != 0.0 else 1.0
             cur_bin = b
@@ -550,6 +327,7 @@ class ToothMonitor:
         par[P_A_D] = 1.0 / (config.breakage_memory * tooth * z) * BREAKAGE_DECIMATION
         par[P_DECIM] = BREAKAGE_DECIMATION
         par[P_LOAD] = config.steady_load
+        par[P_BLOAD] = config.breakage_load
         self._par = par
         self._samples_per_tooth = tooth
         self._ring_len = int(tooth) + 8
@@ -562,10 +340,13 @@ class ToothMonitor:
         self._s = np.zeros(N_STATE)
         self._s[S_BIN] = -1.0
         self._s[S_D_T] = math.nan
+        self._s[S_LOAD] = math.inf
         self._s[S_PTR] = -1.0
         self._s[S_DPTR] = -1.0
         self._wave = np.zeros((z + 2, m))
         self._flute = np.zeros((z, N_FLUTE))
+        self._flute[:, F_Z1] = math.nan
+        self._flute[:, F_R2] = math.nan
         self._history = np.zeros(LOAD_REVOLUTIONS)
         self._run_ring = np.zeros(self._ring_len)
         self._q_ring = np.zeros(self._dec_len)

@@ -24,12 +24,22 @@ from cutforce.simulation.process_force import new_state, pack, tool_deflection
 from cutforce.simulation.program import PlanTrajectory, contact_intervals, plan_trajectory
 from cutforce.simulation.stability import directional_factor, stability_limit
 
-__all__ = ["CHATTER_ONSET_FRACTION", "ProcessRun", "prepare_process_run", "process_truth"]
+__all__ = [
+    "CHATTER_LEVEL",
+    "CHATTER_ONSET_FRACTION",
+    "ProcessRun",
+    "prepare_process_run",
+    "process_truth",
+]
 
-#: Chatter onset (ground truth): the first time the tool's vibration that is not periodic
-#: with the spindle (deflection minus its value one revolution earlier, RMS over one
-#: revolution) exceeds this fraction of the feed per tooth.
-CHATTER_ONSET_FRACTION = 0.1
+#: Chatter (ground truth): the tool's vibration that is not periodic with the spindle
+#: (deflection minus its value one revolution earlier, less that difference's mean over a
+#: revolution, RMS over the last revolution) reaches this fraction of the feed per tooth —
+#: as large as the chip, the tool leaves the cut (a stable cut stays far below; the entry's
+#: transient of a deep cut can reach half of it) ...
+CHATTER_LEVEL = 1.0
+#: ... and its onset is where the growth that got there rose through this fraction.
+CHATTER_ONSET_FRACTION = 0.25
 
 #: Mode flag in ``cut_geometry[0]`` that makes the stage loop call the process kernel.
 PROCESS_MODE = 2.0
@@ -159,14 +169,18 @@ def _chatter_truth(run: ProcessRun, deflection: NDArray, sample_period: float) -
     n = deflection.size
     i = np.arange(n)
     past = np.interp(i - lag, i, deflection, left=np.nan)
-    async_part = np.nan_to_num(deflection - past)
     width = max(1, round(lag))
+    # minus its own mean over a revolution (centred): the mean deflection follows the load,
+    # and on entry, exit and steps that is a slow change, not a vibration
+    async_part = np.nan_to_num(deflection - past)
+    async_part -= np.convolve(async_part, np.ones(width) / width, mode="same")
     # trailing (causal) mean over one revolution: the onset is never put before the vibration
     power = np.convolve(async_part**2, np.ones(width) / width)[:n]
     rms = np.sqrt(power)
-    above = np.flatnonzero(rms > CHATTER_ONSET_FRACTION * c.feed_per_tooth)
+    above = np.flatnonzero(rms > CHATTER_LEVEL * c.feed_per_tooth)
     if above.size:
-        k0 = int(above[0])
+        below = np.flatnonzero(rms[: above[0]] <= CHATTER_ONSET_FRACTION * c.feed_per_tooth)
+        k0 = int(below[-1]) + 1 if below.size else 0
         out["onset"] = float(k0 * sample_period)
         seg = async_part[k0 : k0 + round(0.2 / sample_period)]
         if seg.size >= 64:

@@ -84,7 +84,7 @@ STABLE_RATIO = 0.15
 #: Wear land each part of the wear series adds [m] (each stands for many parts of wear).
 WEAR_PER_PART = 0.02e-3
 #: Chip sizes of the smallest-chip curve, as fractions of the feed per tooth.
-CHIP_FRACTIONS: tuple[float, ...] = (0.05, 0.1, 0.15, 0.2, 0.33, 0.5)
+CHIP_FRACTIONS: tuple[float, ...] = (0.05, 0.1, 0.2, 1 / 3, 0.5, 0.75, 1.0)
 LEGITIMATE: tuple[tuple[str, dict[str, Any]], ...] = (
     ("straight", {}),
     ("depth-step", {"ratio": 2.0}),

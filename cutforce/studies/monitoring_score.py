@@ -162,7 +162,10 @@ def false_alarms(result: MonitoringStudyResult) -> dict[str, Any]:
 def chatter_table(result: MonitoringStudyResult) -> list[dict[str, Any]]:
     """Per speed: chatter latency from the true onset, frequency error, stable-part alarms.
 
-    The simulator's truth says whether a part chattered (onset) and at what frequency.
+    The simulator's truth says whether a part chattered (onset) and at what frequency (the
+    tool's vibration, dominated by the member of the chatter family ``f_c + k·f_tp`` nearest
+    the mode). The force carries the whole family and its strongest member need not be that
+    one: ``max_family_error`` is the error to the nearest member, for the explanation only.
     """
     rows = []
     for speed in result.speeds:
@@ -170,21 +173,25 @@ def chatter_table(result: MonitoringStudyResult) -> list[dict[str, Any]]:
         quiet = [r for r in result.of("stable") if r.spindle_speed == speed]
         if not loud and not quiet:
             continue
-        lat, err = [], []
+        lat, err, family = [], [], []
         chattered = [r for r in loud if (r.chatter or {}).get("onset") is not None]
         for r in chattered:
             hits = [e for e in r.events if e.kind == "chatter"]
             if hits:
                 first = min(hits, key=lambda e: e.detected_at)
                 lat.append(first.detected_at - r.chatter["onset"])
-                err.append(abs(first.data["frequency"] / r.chatter["frequency"] - 1.0))
+                f, f_c = first.data["frequency"], r.chatter["frequency"]
+                err.append(abs(f / f_c - 1.0))
+                f_tp = r.flutes * r.spindle_speed / 60.0
+                family.append(abs(f - f_c - f_tp * round((f - f_c) / f_tp)) / f_c)
         limit = loud[0].chatter["stability_limit"] if loud and loud[0].chatter else math.nan
         rows.append({
             "spindle_speed": speed, "chatter_parts": len(loud),
             "truth_chattered": len(chattered), "detected": len(lat),
             "max_latency": max(lat, default=math.nan),
             "median_latency": float(np.median(lat)) if lat else math.nan,
-            "max_frequency_error": max(err, default=math.nan), "limit_depth": limit,
+            "max_frequency_error": max(err, default=math.nan),
+            "max_family_error": max(family, default=math.nan), "limit_depth": limit,
             "stable_parts": len(quiet),
             "stable_by_truth": sum((r.chatter or {}).get("onset") is None for r in quiet),
             "stable_chatter_alarms": sum(e.kind == "chatter" for r in quiet for e in r.events),
@@ -275,10 +282,12 @@ def format_report(result: MonitoringStudyResult) -> str:
                   f" {result.settings.get('stable_ratio', '')}x):"]  # fmt: skip
     lines += _table(
         ["speed", "limit [mm]", "chattered", "detected", "max latency [ms]",
-         "max frequency error [%]", "stable (truth)", "alarms on stable"],
+         "max frequency error [%]", "modulo tooth pass [%]", "stable (truth)",
+         "alarms on stable"],
         [[f"{r['spindle_speed']:.0f}", _f(r["limit_depth"] * 1e3, ".2f"),
           f"{r['truth_chattered']}/{r['chatter_parts']}", str(r["detected"]),
           _f(r["max_latency"] * 1e3, ".0f"), _f(r["max_frequency_error"] * 100, ".2f"),
+          _f(r["max_family_error"] * 100, ".2f"),
           f"{r['stable_by_truth']}/{r['stable_parts']}", str(r["stable_chatter_alarms"])]
          for r in chatter_table(result)],
     )  # fmt: skip
