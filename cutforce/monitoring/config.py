@@ -93,7 +93,9 @@ class MonitorConfig:
         on its own (a breakage barely moves the template: the next flute takes the chip).
     steady_load : float
         Chipping is judged only while the template's RMS (the load) stays within this
-        fraction over four revolutions; during load changes the flute pattern is re-learned.
+        fraction over four revolutions, and from 32 such revolutions on; during load changes
+        the flute pattern is re-learned (the chipping detector is blind there: on entry, and
+        for about 40 revolutions after a depth or width step).
     chipping_reference : float
         CUSUM reference κ [noise levels per revolution] per flute.
     chipping_threshold : float
@@ -163,7 +165,7 @@ class MonitorConfig:
     breakage_drop: float = 0.6
     breakage_memory: float = 16.0
     breakage_load: float = 0.1
-    steady_load: float = 0.03
+    steady_load: float = 0.1
     chipping_reference: float = 1.0
     chipping_threshold: float = 12.0
     latch_revolutions: int = 16

@@ -75,9 +75,10 @@ DEFAULT_MONITOR_SPEEDS: tuple[float, ...] = (1000.0, 2000.0, 4000.0, 7000.0, 100
 #: Good parts taught per program before the others are monitored against them.
 TEACH_PARTS = 3
 #: Tool events happen this many revolutions or more into full engagement, and this many
-#: before its end (the monitors arm after a warm-up, see the report; the detections need
-#: room to happen).
-EVENT_MARGIN_REVOLUTIONS = (30, 45)
+#: before its end: the chipping detector judges from about 40 revolutions after the load
+#: became steady (:class:`~cutforce.monitoring.MonitorConfig` ``steady_load``), breakage
+#: after the warm-up; the detections need room to happen.
+EVENT_MARGIN_REVOLUTIONS = (60, 45)
 #: Depth of the stable chatter-program parts, as a fraction of the analytic limit (the edge
 #: forces make the simulated cut unstable at finite amplitude well below the linear limit).
 STABLE_RATIO = 0.15
