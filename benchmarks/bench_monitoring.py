@@ -3,8 +3,10 @@
 One simulated cut on the paper2016 stage (7000 min⁻¹, ``--seconds`` of full engagement) is
 estimated with MEDOB and with the Kalman observer, each with friction and lag compensation as
 the studies use them; the monitors (teeth, breakage, chipping, chatter, overload, path) then
-run on each estimate, in one batch call and in live-sized chunks. Medians of ``--repeats``
-runs, all in this process, so the baseline shares the machine's load:
+run on each estimate, in one batch call and in live-sized chunks (against the observer's
+streaming estimate in the same chunks). The estimate and the
+monitors are timed in turn, ``--repeats`` times, all in this process, so that the baseline
+shares the machine's load; the ratios are the medians of the per-turn ratios:
 
     python benchmarks/bench_monitoring.py [--seconds 10] [--repeats 7] [--chunk 2000]
 """
@@ -13,6 +15,9 @@ from __future__ import annotations
 
 import argparse
 import math
+import statistics
+import time
+from collections.abc import Callable
 
 from _common import median_time
 
@@ -43,8 +48,9 @@ def main() -> None:
     process = ProcessInfo(SPEED, cfg.cutting.flutes, force_limit=200.0)
     n = len(trace)
     print(f"cut at {SPEED:g} min^-1: {n} samples ({n * trace.sample_period:.1f} s)")
+    print(f"chunks of {args.chunk} samples in the right-hand columns (estimate and monitors)")
     print(f"{'method':7s} {'estimate':>10s} {'monitors':>10s} {'ratio':>7s}"
-          f" {'chunked':>10s} {'ratio':>7s} {'ns/sample':>10s}")  # fmt: skip
+          f" {'estimate':>10s} {'monitors':>10s} {'ratio':>7s} {'ns/sample':>10s}")  # fmt: skip
     for method in ("medob", "kalman"):
         options = {**DEFAULT_DESIGN.observer_options(), **encoder_options(method, machine)}
         fmap = FrictionMap.from_idle_runs(
@@ -55,13 +61,18 @@ def main() -> None:
                                  sample_period=trace.sample_period, **options)  # fmt: skip
         estimate = observer.estimate(trace)
         data = monitor_input(cut, estimate)
-        t_est = median_time(lambda obs=observer: obs.estimate(trace), args.repeats)
 
         def batch(d=data, delay=estimate.delay) -> None:
             mon = ToolMonitor(process, trace.sample_period, config=DEFAULT_CONFIG,
                               delay=delay, keep_teeth=False)  # fmt: skip
             mon.process(d)
             mon.finish()
+
+        def estimate_chunked(obs=observer, tr=trace) -> None:
+            obs.reset()
+            for a in range(0, len(tr), args.chunk):
+                b = a + args.chunk
+                obs.process(tr.current[a:b], tr.motor_angle[a:b], tr.table_position[a:b])
 
         def chunked(d=data, delay=estimate.delay) -> None:
             mon = ToolMonitor(process, trace.sample_period, delay=delay, keep_teeth=False)
@@ -70,11 +81,16 @@ def main() -> None:
             mon.finish()
 
         batch()  # compile
-        t_mon = median_time(batch, args.repeats)
-        t_chunk = median_time(chunked, args.repeats)
+        chunked()
+        turns = [_turn((lambda obs=observer: obs.estimate(trace)), batch, estimate_chunked,
+                       chunked) for _ in range(args.repeats)]  # fmt: skip
+        t_est, t_mon, t_est_c, t_mon_c = (statistics.median(c) for c in zip(*turns, strict=True))
+        r_mon = statistics.median(t[1] / t[0] for t in turns)
+        r_chunk = statistics.median(t[3] / t[2] for t in turns)
         ns = t_mon / n * 1e9
-        print(f"{method:7s} {t_est * 1e3:8.1f}ms {t_mon * 1e3:8.1f}ms {t_mon / t_est:6.1%}"
-              f" {t_chunk * 1e3:8.1f}ms {t_chunk / t_est:6.1%} {ns:10.1f}")  # fmt: skip
+        print(f"{method:7s} {t_est * 1e3:8.1f}ms {t_mon * 1e3:8.1f}ms {r_mon:6.1%}"
+              f" {t_est_c * 1e3:8.1f}ms {t_mon_c * 1e3:8.1f}ms {r_chunk:6.1%}"
+              f" {ns:10.1f}")  # fmt: skip
     t_check = median_time(
         lambda: check_spindle_speed(data.force, data.valid, trace.sample_period, process),
         args.repeats,
@@ -83,6 +99,16 @@ def main() -> None:
           f" ({t_check / n * 1e9:.1f} ns/sample)")
     if not math.isfinite(t_check):
         raise SystemExit(1)
+
+
+def _turn(*fns: Callable[[], object]) -> tuple[float, ...]:
+    """Wall time [s] of each function, called one after the other."""
+    out = []
+    for fn in fns:
+        t0 = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t0)
+    return tuple(out)
 
 
 if __name__ == "__main__":

@@ -72,7 +72,10 @@ def chatter_kernel(
     a_base = 1.0 / par[3]
     n_ring = ring.shape[0]
     n_snap = snap_ring.shape[0]
-    n_sec = sos.shape[0]
+    # the band-pass (order 2: two biquads) in locals for the loop
+    b00, b01, b02, a01, a02 = sos[0, 0], sos[0, 1], sos[0, 2], sos[0, 4], sos[0, 5]
+    b10, b11, b12, a11, a12 = sos[1, 0], sos[1, 1], sos[1, 2], sos[1, 4], sos[1, 5]
+    z00, z01, z10, z11 = zi[0, 0], zi[0, 1], zi[1, 0], zi[1, 1]
     i0 = int(lag)
     frac = lag - i0
     n_hops = 0
@@ -100,12 +103,13 @@ def chatter_kernel(
             c = f - ((1.0 - frac) * ring[a] + frac * ring[b])
         else:
             settle = 2.0 * hop  # the band-pass rings after a gap
-        y = c
-        for sec in range(n_sec):  # direct form II transposed
-            x = y
-            y = sos[sec, 0] * x + zi[sec, 0]
-            zi[sec, 0] = sos[sec, 1] * x - sos[sec, 4] * y + zi[sec, 1]
-            zi[sec, 1] = sos[sec, 2] * x - sos[sec, 5] * y
+        # direct form II transposed, section by section
+        u = b00 * c + z00
+        z00 = b01 * c - a01 * u + z01
+        z01 = b02 * c - a02 * u
+        y = b10 * u + z10
+        z10 = b11 * u - a11 * y + z11
+        z11 = b12 * u - a12 * y
         snap_ring[snap] = y
         snap = snap + 1 if snap + 1 < n_snap else 0
         if hop_n == 0.0:
@@ -154,6 +158,7 @@ def chatter_kernel(
     s[S_HOP_F], s[S_HOP_FF], s[S_HOP_BAD] = hop_f, hop_ff, hop_bad
     s[S_SETTLE], s[S_LAST_BAD] = settle, last_bad
     s[S_SNAP] = snap
+    zi[0, 0], zi[0, 1], zi[1, 0], zi[1, 1] = z00, z01, z10, z11
     return n_hops, n_snaps
 
 
@@ -217,6 +222,7 @@ class ChatterMonitor:
         self._par = np.array([lag, self._hop, config.chatter_ratio, 50.0])
         self._ring_len = int(lag) + 4
         self._sos = _band_pass(lo, hi, 1.0 / sample_period)
+        assert self._sos.shape == (2, 6)  # the kernel holds two biquads in locals
         self.reset()
 
     def reset(self) -> None:

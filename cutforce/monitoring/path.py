@@ -36,13 +36,13 @@ def path_kernel(
     Returns the number of turning points.
     """
     n_turns = 0
+    xh, s, d = state[_X], state[_S], state[_DIR]  # in locals for the loop
     for i in range(position.shape[0]):
         x = position[i]
         if state[_STARTED] == 0.0:
-            state[_X] = x
+            xh = x
             state[_START_X] = x
             state[_STARTED] = 1.0
-        xh = state[_X]
         moved = 0.0
         direction = 0.0
         if x > xh + hysteresis:
@@ -52,14 +52,15 @@ def path_kernel(
             moved = xh - (x + hysteresis)
             direction = -1.0
         if direction != 0.0:
-            if state[_DIR] != 0.0 and direction != state[_DIR]:
-                turns[n_turns] = xh + state[_DIR] * hysteresis  # the follower lags by the band
+            if d != 0.0 and direction != d:
+                turns[n_turns] = xh + d * hysteresis  # the follower lags by the band
                 n_turns += 1
                 state[_N_REV] += 1.0
-            state[_DIR] = direction
-            state[_X] = xh + direction * moved
-            state[_S] += moved
-        out[i] = state[_S]
+            d = direction
+            xh = xh + direction * moved
+            s += moved
+        out[i] = s
+    state[_X], state[_S], state[_DIR] = xh, s, d
     return n_turns
 
 
