@@ -215,13 +215,20 @@ def teach_in_table(result: MonitoringStudyResult) -> list[dict[str, Any]]:
 
 
 def wear_table(result: MonitoringStudyResult) -> list[dict[str, Any]]:
-    """Return, per part of the wear series, its wear event (drift, projected limit part)."""
+    """Return, per part of the wear series, its wear event (drift, projected limit part).
+
+    Parts are numbered in the series, taught parts included (the event counts the parts of
+    its trend, which begins after them).
+    """
     rows = []
-    for k, r in enumerate(result.of("wear")):
+    series = result.of("wear")
+    taught = sum(r.teach for r in series)
+    for k, r in enumerate(series):
         e = next((x for x in r.events if x.kind == "wear"), None)
+        proj = None if e is None else e.data.get("projected_part")
         rows.append({
             "part": k + 1, "teach": r.teach, "drift": None if e is None else e.value,
-            "projected_part": None if e is None else e.data.get("projected_part"),
+            "projected_part": None if proj is None else proj + taught,
             "other_events": sorted({x.kind for x in r.events if x.kind != "wear"}),
         })  # fmt: skip
     return rows
