@@ -18,7 +18,7 @@ from test_reporting import SECTIONS, check_page, sections
 from cutforce import cli, demo
 from cutforce.identification.stage_file import load_stage
 from cutforce.io import load_trace
-from cutforce.reporting import available_methods
+from cutforce.methods import METHODS
 from cutforce.simulation import load_preset
 from cutforce.studies import spindle_sweep_study
 
@@ -27,9 +27,26 @@ README = Path(__file__).resolve().parents[1] / "README.md"
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("demo") / "out"
+    out = tmp_path_factory.mktemp("demo") / "cutforce-demo"
     result = CliRunner().invoke(cli.main, ["demo", "--quick", "--out", str(out)])
     return out, result
+
+
+def test_readme_python_example_runs_on_the_demo_files(run, monkeypatch, capsys):
+    out, result = run
+    assert result.exit_code == 0, result.output
+    blocks = re.findall(r"```python\n(.*?)\n```", README.read_text(encoding="utf-8"), re.S)
+    assert len(blocks) == 1
+    code = blocks[0]
+    assert len([line for line in code.splitlines() if line.strip()]) <= 11
+    monkeypatch.chdir(out.parent)  # the example reads cutforce-demo/...
+    exec(compile(code, "README.md", "exec"), {})
+    printed = capsys.readouterr().out
+    found = re.search(r"Score\(force_mean=(\S+), force_peak=(\S+), error_std=(\S+)\)", printed)
+    assert found is not None, printed
+    _, peak, error = (float(v) for v in found.groups())
+    assert 50.0 < peak < 400.0  # a 2-flute slot at 10 000 min^-1 peaks near 150 N
+    assert 0.0 < error < 5.0  # the paper's target for MEDOB up to 10 000 min^-1
 
 
 def test_readme_first_command_is_the_demo():
@@ -43,7 +60,7 @@ def test_demo_quick_exits_0_and_prints_the_table_and_next_steps(run):
     assert result.exit_code == 0, result.output
     text = result.stdout
     assert "estimation error std [N]" in text
-    for method in available_methods():
+    for method in tuple(METHODS):
         assert method in text
     for speed in demo.QUICK_SPEEDS:
         assert re.search(rf"^\s*{speed:g}\s", text, re.M), speed
@@ -55,7 +72,7 @@ def test_demo_quick_exits_0_and_prints_the_table_and_next_steps(run):
 
 def test_demo_writes_the_files_a_user_can_rerun_commands_on(run):
     out, _ = run
-    n_speeds, n_config = len(demo.QUICK_SPEEDS), 2 * len(available_methods())
+    n_speeds, n_config = len(demo.QUICK_SPEEDS), 2 * len(tuple(METHODS))
     for name in ("machine.toml", "stage.toml", "sweep.parquet", "errors.json", "report.html"):
         assert (out / name).is_file(), name
     assert len(list((out / "traces").glob("idle-*-run*.parquet"))) == 5 * n_speeds
@@ -89,19 +106,20 @@ def test_demo_report_is_complete(run):
 
 
 def test_demo_numbers_equal_the_spindle_sweep_study(run):
-    """Files, stage file and maps on disk change nothing: same seeds, same errors."""
+    """Files, stage file and maps on disk change nothing: the demo (traces, stage and maps read
+    back from its folder) and the in-memory study give the same errors, bit for bit."""
     out, _ = run
     records = json.loads((out / "errors.json").read_text(encoding="utf-8"))
     study = spindle_sweep_study(
         load_preset("paper2016"), demo.QUICK_SPEEDS, stage=load_stage(out / "stage.toml"),
-        methods=available_methods(), cut_duration=demo.QUICK_DURATION, seed=demo.DEMO_SEED,
+        methods=tuple(METHODS), cut_duration=demo.QUICK_DURATION, seed=demo.DEMO_SEED,
     )
     assert len(study.records) == len(records)
     for mine, theirs in zip(records, study.records, strict=True):
         assert (mine["spindle_speed"], mine["method"], mine["lag_compensation"]) == (
             theirs.spindle_speed, theirs.method, theirs.lag_compensation)
-        assert mine["error_std"] == pytest.approx(theirs.error_std, rel=1e-9, abs=1e-12)
-        assert mine["friction_deviation"] == pytest.approx(list(theirs.friction_deviation))
+        assert mine["error_std"] == theirs.error_std
+        assert mine["friction_deviation"] == list(theirs.friction_deviation)
 
 
 def test_printed_report_command_reproduces_the_demo_errors(run, tmp_path):
