@@ -21,12 +21,12 @@ from collections.abc import Callable
 
 from _common import median_time
 
-from cutforce.friction import FrictionMap
+from cutforce.estimation import EstimatorSettings
+from cutforce.estimation.friction import build_friction_map
 from cutforce.monitoring import DEFAULT_CONFIG, ProcessInfo, ToolMonitor, monitor_input
 from cutforce.monitoring.spindle import check_spindle_speed
 from cutforce.observers import make_observer
-from cutforce.simulation import load_preset, nominal_stage, simulate
-from cutforce.studies.design import DEFAULT_DESIGN, catalog_machine, encoder_options
+from cutforce.simulation import catalog_machine, load_preset, nominal_stage, simulate
 
 SPEED = 7000.0
 
@@ -52,13 +52,10 @@ def main() -> None:
     print(f"{'method':7s} {'estimate':>10s} {'monitors':>10s} {'ratio':>7s}"
           f" {'estimate':>10s} {'monitors':>10s} {'ratio':>7s} {'ns/sample':>10s}")  # fmt: skip
     for method in ("medob", "kalman"):
-        options = {**DEFAULT_DESIGN.observer_options(), **encoder_options(method, machine)}
-        fmap = FrictionMap.from_idle_runs(
-            idle, stage, discard=2, method=method, lag_compensation=True,
-            **DEFAULT_DESIGN.friction_options(), **options,
-        )  # fmt: skip
-        observer = make_observer(method, stage, friction=fmap, lag_compensation=True,
-                                 sample_period=trace.sample_period, **options)  # fmt: skip
+        settings = EstimatorSettings.for_machine(machine, method=method)
+        fmap = build_friction_map(idle, stage, settings)
+        observer = make_observer(method, stage, friction=fmap, sample_period=trace.sample_period,
+                                 **settings.observer_options())  # fmt: skip
         estimate = observer.estimate(trace)
         data = monitor_input(cut, estimate)
 

@@ -8,7 +8,7 @@ import json
 import pytest
 
 from cutforce.simulation import load_preset
-from cutforce.studies.design import identified_stage
+from cutforce.studies.common import identified_stage
 from cutforce.studies.monitoring import monitoring_study
 from cutforce.studies.monitoring_score import (
     breakage_table,

@@ -31,6 +31,7 @@ LAYERS: tuple[frozenset[str], ...] = tuple(frozenset(layer) for layer in (
     {"observers"},
     {"evaluation"},
     {"estimation"},
+    {"monitoring"},
     {"live"},
     {"studies"},
     {"reporting"},

@@ -34,7 +34,8 @@ from typing import Any
 import numpy as np
 
 from cutforce.batch import map_tasks
-from cutforce.friction.map import FrictionMap
+from cutforce.estimation import DEFAULT_DESIGN, EstimatorDesign, EstimatorSettings
+from cutforce.estimation.friction import build_friction_map
 from cutforce.monitoring import (
     DEFAULT_CONFIG,
     MonitorConfig,
@@ -46,20 +47,11 @@ from cutforce.monitoring import (
     monitor_input,
 )
 from cutforce.observers import make_observer
-from cutforce.simulation import StageConfig, simulate
+from cutforce.simulation import StageConfig, catalog_machine, simulate
 from cutforce.simulation.process import ProcessPlan, ToolEvent, ToolMode, Wear
 from cutforce.simulation.scenarios import scenario_plan
 from cutforce.stage import StageParameters
-from cutforce.studies.design import (
-    DEFAULT_DESIGN,
-    DISCARD_RUNS,
-    IDLE_RUNS,
-    EstimatorDesign,
-    catalog_machine,
-    encoder_options,
-    resolve_preset,
-    resolve_stage,
-)
+from cutforce.studies.common import DISCARD_RUNS, IDLE_RUNS, resolve_preset, resolve_stage
 
 __all__ = [
     "DEFAULT_MONITOR_SPEEDS",
@@ -204,19 +196,17 @@ def run_program(task: ProgramTask) -> list[PartRecord]:
         In the order of ``task.parts``.
     """
     cfg, speed = task.config, task.spindle_speed
-    machine = catalog_machine(cfg)
-    options = {**task.design.observer_options(), **encoder_options(task.method, machine)}
+    settings = EstimatorSettings.for_machine(catalog_machine(cfg), method=task.method,
+                                             design=task.design)  # fmt: skip
     idle = [
         simulate(cfg, "idle", spindle_speed=speed, process=task.idle_plan, run=k,
                  seed=_seed(task.seed, k)).without_truth()
         for k in range(1, IDLE_RUNS + 1)
     ]  # fmt: skip
-    fmap = FrictionMap.from_idle_runs(
-        idle, task.stage, discard=DISCARD_RUNS, method=task.method, lag_compensation=True,
-        **task.design.friction_options(), **options,
-    )  # fmt: skip
-    observer = make_observer(task.method, task.stage, friction=fmap, lag_compensation=True,
-                             sample_period=cfg.timing.sample_period, **options)  # fmt: skip
+    fmap = build_friction_map(idle, task.stage, settings, discard=DISCARD_RUNS)
+    observer = make_observer(task.method, task.stage, friction=fmap,
+                             sample_period=cfg.timing.sample_period,
+                             **settings.observer_options())  # fmt: skip
     process = ProcessInfo(speed, task.flutes, force_limit=task.force_limit)
     taught = []
     reference: TeachIn | None = None
