@@ -304,3 +304,61 @@ def test_progress_on_terminal_draws_a_bar_and_clears_it() -> None:
         assert progress._progress.tasks[0].completed == 1.0
     assert progress._progress is None
     assert "sim" in buffer.getvalue()
+
+
+# simulate: process scenarios (the real simulator, a short pass)
+
+
+def test_simulate_breakage_scenario_writes_the_event_in_the_metadata(
+    runner: CliRunner, tmp_path: Path
+) -> None:
+    out = tmp_path / "broken.parquet"
+    args = ["simulate", "--preset", "paper2016", "--scenario", "breakage", "--spindle-speed",
+            "7000", "--duration", "0.1", "--event-time", "0.25", "--flute", "1", "-o", str(out)]
+    result = runner.invoke(cli.main, args)
+    assert result.exit_code == 0, result.output
+    trace = load_trace(out)
+    assert trace.meta.scenario == "breakage"
+    assert trace.meta.extra["events"] == [
+        {"time": 0.25, "flute": 1, "kind": "breakage", "radius_loss": 0.0}]
+    start, stop = trace.meta.extra["cut_window"]
+    assert start < 0.25 < stop
+
+
+def test_simulate_chipping_size_is_in_mm_and_params_reach_the_scenario(
+    runner: CliRunner, fake_sim: FakeSimulation, tmp_path: Path
+) -> None:
+    out = tmp_path / "chip.parquet"
+    args = ["simulate", "--preset", "p", "--scenario", "chipping", "--spindle-speed", "7000",
+            "--chip-size", "0.01", "--param", "depth=2e-3", "--param", "flute=1",
+            "-o", str(out)]
+    result = runner.invoke(cli.main, args)
+    assert result.exit_code == 0, result.output
+    assert fake_sim.calls[0][2]["scenario_params"] == {"depth": 2e-3, "flute": 1,
+                                                       "radius_loss": 1e-5}
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--scenario", "cut", "--event-time", "0.2"], "takes no scenario parameters"),
+    (["--scenario", "chipping", "--param", "depth"], "is not NAME=VALUE"),
+])
+def test_simulate_scenario_parameter_errors_exit_2(
+    runner: CliRunner, fake_sim: FakeSimulation, tmp_path: Path, args: list[str], message: str
+) -> None:
+    out = tmp_path / "t.parquet"
+    result = runner.invoke(cli.main, ["simulate", "--preset", "p", *args, "-o", str(out)])
+    assert result.exit_code == 2
+    assert message in result.stderr
+    assert fake_sim.calls == []
+
+
+def test_simulate_unknown_scenario_parameter_exits_1_naming_it(
+    runner: CliRunner, tmp_path: Path
+) -> None:
+    out = tmp_path / "t.parquet"
+    args = ["simulate", "--preset", "paper2016", "--scenario", "breakage", "--spindle-speed",
+            "7000", "--param", "size=3", "-o", str(out)]
+    result = runner.invoke(cli.main, args)
+    assert result.exit_code == 1
+    assert "has no parameter 'size'" in result.stderr
+    assert not out.exists()

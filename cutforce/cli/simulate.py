@@ -1,4 +1,11 @@
-"""``cutforce simulate``: a test on a preset stage of the virtual machine, written as a trace."""
+"""``cutforce simulate``: a test on a preset stage of the virtual machine, written as a trace.
+
+The classic tests (``sweep``, ``idle``, ``cut``, ``sine-load``) and the process scenarios of
+:mod:`cutforce.simulation.scenarios` (tool events, wear, chatter and the legitimate changes a
+monitor must not alarm on), whose parameters are given with ``--event-time``, ``--flute``,
+``--chip-size`` or ``--param NAME=VALUE``. What happened (event times, chatter onset,
+contact windows) is in the trace's metadata (``meta.extra``), never in a logged column.
+"""
 
 from __future__ import annotations
 
@@ -13,9 +20,54 @@ from rich.table import Table
 from cutforce import simulation
 from cutforce.cli.common import TraceProgress, check_trace_suffix, fail_on_error, stderr
 from cutforce.io import load_trace, save_trace
+from cutforce.simulation.scenarios import PROCESS_SCENARIOS, scenario_parameters
 from cutforce.trace import UNITS, Trace
 
-__all__ = ["simulate", "trace_summary_table"]
+__all__ = ["parse_scenario_params", "simulate", "trace_summary_table"]
+
+
+def _parameter_help() -> str:
+    """One clause per process scenario: its parameters (SI units, module doc of scenarios)."""
+    parts = []
+    for name in PROCESS_SCENARIOS:
+        names = [k for k in scenario_parameters(name) if k not in ("duration", "depth")]
+        parts.append(f"{name}: {', '.join(names) if names else '-'}")
+    return "; ".join(parts)
+
+
+def _value(text: str) -> int | float | str:
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
+
+
+def parse_scenario_params(pairs: tuple[str, ...]) -> dict[str, Any]:
+    """Parse ``--param NAME=VALUE`` pairs (numbers as int or float, else text).
+
+    Parameters
+    ----------
+    pairs : tuple of str
+        ``"name=value"`` each.
+
+    Returns
+    -------
+    dict
+
+    Raises
+    ------
+    click.BadParameter
+        If a pair has no ``=`` or no name.
+    """
+    out: dict[str, Any] = {}
+    for pair in pairs:
+        name, sep, text = pair.partition("=")
+        if not sep or not name.strip() or not text.strip():
+            raise click.BadParameter(f"{pair!r} is not NAME=VALUE", param_hint="'--param'")
+        out[name.strip().replace("-", "_")] = _value(text.strip())
+    return out
 
 
 def trace_summary_table(trace: Trace, path: Path | str | None = None) -> Table:
@@ -58,8 +110,10 @@ def trace_summary_table(trace: Trace, path: Path | str | None = None) -> Table:
 @click.option(
     "--preset", required=True, help="Simulator preset name (e.g. paper2016) or a TOML file."
 )
-@click.option("--scenario", required=True, type=click.Choice(simulation.SCENARIOS),
-              help="Test to simulate.")
+@click.option("--scenario", required=True,
+              type=click.Choice(simulation.SCENARIOS + PROCESS_SCENARIOS),
+              help="Test to simulate: sweep, idle, cut, sine-load, or a process scenario (a"
+              " cut through the process model; see --param).")
 @click.option("--spindle-speed", type=click.FloatRange(min=0.0), help="Spindle speed [min^-1].")
 @click.option(
     "--duration", type=click.FloatRange(min=0.0, min_open=True), help="Trace duration [s]."
@@ -73,6 +127,19 @@ def trace_summary_table(trace: Trace, path: Path | str | None = None) -> Table:
     type=click.FloatRange(min=0.0, min_open=True),
     help="Load frequency [Hz] of the sine-load scenario.",
 )
+@click.option("--event-time", type=click.FloatRange(min=0.0), metavar="SECONDS",
+              help="breakage, chipping: when the flute breaks or chips [s, on the trace's"
+              " clock] (default: the middle of full engagement).")
+@click.option("--flute", type=click.IntRange(min=0),
+              help="breakage, chipping: which flute (0-based, default 0).")
+@click.option("--chip-size", type=click.FloatRange(min=0.0, min_open=True), metavar="MM",
+              help="chipping: radius loss of the flute [mm] (default: a third of the feed per"
+              " tooth).")
+@click.option("--param", "params", multiple=True, metavar="NAME=VALUE",
+              help="A process scenario's parameter, SI units, repeatable: "
+              + _parameter_help()
+              + ". Every process scenario also takes depth [m]; --duration is the"
+              " full-engagement time.")
 @click.option(
     "-o",
     "--output",
@@ -89,12 +156,26 @@ def simulate(
     run_index: int | None,
     seed: int | None,
     sine_frequency: float | None,
+    event_time: float | None,
+    flute: int | None,
+    chip_size: float | None,
+    params: tuple[str, ...],
     output: Path,
 ) -> None:
     """Simulate a test on a preset stage and write the trace.
 
-    Options left out take the simulator's defaults.
+    Options left out take the simulator's defaults. A process scenario's events (when a
+    flute broke or chipped, by how much) and its chatter truth are written to the trace's
+    metadata (Parquet), not to its columns.
     """
+    scenario_params = parse_scenario_params(params)
+    named = {"time": event_time, "flute": flute,
+             "radius_loss": None if chip_size is None else chip_size * 1e-3}
+    scenario_params.update({k: v for k, v in named.items() if v is not None})
+    if scenario_params and scenario not in PROCESS_SCENARIOS:
+        given = ", ".join(sorted(scenario_params))
+        raise click.UsageError(f"scenario {scenario!r} takes no scenario parameters ({given});"
+                               f" they are for {', '.join(PROCESS_SCENARIOS)}")
     options: dict[str, Any] = {
         "spindle_speed": spindle_speed,
         "duration": duration,
@@ -103,6 +184,8 @@ def simulate(
         "sine_frequency": sine_frequency,
     }
     options = {key: value for key, value in options.items() if value is not None}
+    if scenario_params:
+        options["scenario_params"] = scenario_params
     with fail_on_error():
         cfg = simulation.load_preset(preset)
         with TraceProgress(stderr(), f"simulating {scenario}") as progress:
