@@ -2,12 +2,13 @@
 
 Monitors are a streaming library layer above the observers: they take what an estimator
 gives (time, force, validity) and the table position, chunk by chunk, and report
-:class:`MonitorEvent` objects — the same from a file and from a live stream.
+:class:`MonitorEvent` objects — the same from a file and from a live stream::
 
->>> from cutforce.monitoring import ProcessInfo, monitor_input, monitor_estimate
->>> result = monitor_estimate(monitor_input(trace, estimate), ProcessInfo(7000, 2),
-...                           delay=estimate.delay)
->>> write_events("events.jsonl", result.events)
+    from cutforce.monitoring import ProcessInfo, monitor_estimate, monitor_input, write_events
+
+    result = monitor_estimate(monitor_input(trace, estimate), ProcessInfo(7000, 2),
+                              delay=estimate.delay)
+    write_events("events.jsonl", result.events)
 
 Teach-in: monitor good parts without a reference, learn ``TeachIn([r.part for r in good])``
 and pass it as ``reference=`` to monitor later parts (envelopes, air cut, wear trend).
