@@ -8,10 +8,13 @@ returns the events each chunk completed; any chunking gives the same events, bit
 record first: the spindle speed against the force spectrum (a warning above 2 %) and the
 reference's program against this trace's path (refused, with the reason).
 
->>> data = monitor_input(trace, estimate)             # trace: what was logged
->>> result = monitor_estimate(data, ProcessInfo(7000, 2), delay=estimate.delay)
->>> live = ToolMonitor(ProcessInfo(7000, 2), 50e-6, delay=estimate.delay)
->>> for chunk in chunks: events = live.process(chunk)  # issue 13: the same, live
+::
+
+    data = monitor_input(trace, estimate)              # trace: what was logged
+    result = monitor_estimate(data, ProcessInfo(7000, 2), delay=estimate.delay)
+    live = ToolMonitor(ProcessInfo(7000, 2), 50e-6, delay=estimate.delay)
+    for chunk in chunks:                               # the same, live
+        events = live.process(chunk)
 """
 
 from __future__ import annotations
