@@ -1,7 +1,8 @@
 """The live view's targets: latency, update rate, CPU share, zero samples dropped at 1x.
 
 Runs ``cutforce live`` on a replayed simulated 20 kHz cut (the live demo's files, made with
-``--duration`` s of full engagement) at real time (1x), as a user starts it, in a
+``--duration`` s of full engagement; Kalman observer, the tool monitors on, a flute breaking
+half-way) at real time (1x), as a user starts it, in a
 subprocess, with a headless Chromium (the OS package, through Playwright) watching the page:
 
 * sample-to-screen latency: measured by the page for every update it draws (time stamps
@@ -47,9 +48,9 @@ def cpu_seconds(pid: int) -> float:
 def start(files, folder: Path) -> tuple[subprocess.Popen, str, list[str]]:
     cmd = [sys.executable, "-m", "cutforce", "live", "--machine", str(files.machine),
            "--stage", str(files.stage), "--friction", str(files.friction),
-           "--spindle-speed", str(files.spindle_speed), "--flutes", str(files.flutes),
-           "--source", f"replay:{files.cut}", "--port", "0", "--archive", str(folder),
-           "--exit-at-end"]
+           "--method", files.method, "--spindle-speed", str(files.spindle_speed),
+           "--flutes", str(files.flutes), "--source", f"replay:{files.cut}", "--port", "0",
+           "--archive", str(folder), "--events", str(folder / "events.jsonl"), "--exit-at-end"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     lines: list[str] = []
 
@@ -145,7 +146,9 @@ def run_live(files, browser: bool) -> dict:
                           cpu_windows=len(shares))
         code = proc.wait(60)
         run = read_archive(latest_run(Path(d)))
-        result.update(exit=code, archived=run.estimate.num_rows)
+        events = [json.loads(x) for x in (Path(d) / "events.jsonl").read_text().splitlines()]
+        result.update(exit=code, archived=run.estimate.num_rows,
+                      events=[(e["kind"], round(e["time"], 4)) for e in events])
         return result
 
 
@@ -174,7 +177,7 @@ def main() -> None:
     trace = load_trace(files.cut)
     machine = load_machine(files.machine)
     stage, fmap = load_stage(files.stage, machine), load_friction(files.friction)
-    settings = EstimatorSettings.for_machine(machine)
+    settings = EstimatorSettings.for_machine(machine, files.method)
     times = []
     for _ in range(3):
         t0 = time.process_time()
@@ -202,6 +205,7 @@ def main() -> None:
     dropped = len(trace) - full["archived"]
     print(f"  samples dropped: {dropped} (archived {full['archived']} of {len(trace)}),"
           f" exit {full['exit']}   target 0")
+    print(f"  monitor events: {full['events']} (flute 0 breaks at {files.breakage_time:.4f} s)")
     print(json.dumps({"batch_cpu": batch, **full}))
 
 

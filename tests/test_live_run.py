@@ -2,7 +2,9 @@
 
 All traffic stays on 127.0.0.1; every wait is bounded. The stage, friction map and the
 replayed cut are the live demo's files, made once for a 6 s cut (:func:`prepare_live_demo`).
-Monitors are test-only objects with the ToolMonitor interface (tests/live_helpers.py).
+The command runs the tool monitors (:mod:`cutforce.live.monitors`) on the demo's cut, in which a
+flute breaks half-way; elsewhere monitors are test-only objects with the ToolMonitor interface
+(tests/live_helpers.py), to place an alarm where a test needs it.
 """
 
 from __future__ import annotations
@@ -33,14 +35,15 @@ from live_helpers import (
     wait_for,
 )
 
-from cutforce.estimation import EstimatorSettings
+from cutforce.estimation import EstimatorSettings, estimate_force
 from cutforce.friction import load_friction
 from cutforce.identification.stage_file import load_stage
 from cutforce.io import load_trace
-from cutforce.live import LiveSettings, latest_run, parse_source, read_archive
+from cutforce.live import LiveSettings, latest_run, parse_source, read_archive, tool_monitors
 from cutforce.live.frames import encode_frame
 from cutforce.live_demo import prepare_live_demo
 from cutforce.machine import load_machine
+from cutforce.monitoring import ProcessInfo
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 Q_MOTOR = 2 * math.pi / 131072  # the demo machine's encoders: 17 bit, 20 nm
@@ -66,7 +69,8 @@ def demo(tmp_path_factory):
 def settings(demo, source, **kw):
     machine = kw.pop("machine", demo["machine"])
     return LiveSettings(machine=machine, stage=demo["stage"], friction=demo["friction"],
-                        settings=EstimatorSettings.for_machine(machine), spindle_speed=7000.0,
+                        settings=EstimatorSettings.for_machine(machine, demo["files"].method),
+                        spindle_speed=7000.0,
                         flutes=2, source=parse_source(source), port=0, **kw)
 
 
@@ -119,8 +123,8 @@ class Command:
 def cli_args(demo, source, *extra):
     f = demo["files"]
     return ["--machine", str(extra_machine(demo, source)), "--stage", str(f.stage),
-            "--friction", str(f.friction), "--spindle-speed", "7000", "--flutes", "2",
-            "--source", source, "--port", "0", *extra]
+            "--friction", str(f.friction), "--method", f.method, "--spindle-speed", "7000",
+            "--flutes", "2", "--source", source, "--port", "0", *extra]
 
 
 def extra_machine(demo, source):
@@ -138,9 +142,16 @@ def test_a_replay_at_real_time_drops_no_sample(demo, tmp_path):
     np.testing.assert_allclose(np.diff(run.estimate.column("time").to_numpy()),
                                trace.sample_period, rtol=1e-6)
     assert run.breaks.column("reason").to_pylist() == ["start"]
-    assert run.run["method"] == "medob"
+    assert run.run["method"] == "kalman"
     assert run.run["friction"].endswith(".parquet")
-    assert (tmp_path / "events.jsonl").read_text() == ""  # the command has no monitor yet
+    # the tool monitors ran: the flute that breaks half-way is the one alarm, in time
+    events = [json.loads(x) for x in (tmp_path / "events.jsonl").read_text().splitlines()]
+    broke = demo["files"].breakage_time
+    assert [(e["kind"], e["severity"]) for e in events] == [("breakage", "alarm")], events
+    rev = 60.0 / 7000.0
+    assert broke - 0.1 * rev <= events[0]["time"] <= broke + rev
+    assert events[0]["detected_at"] - broke <= 2 * rev
+    assert run.events.num_rows == 1
     assert any(f"{len(trace)} samples" in x for x in cmd.lines)
 
 
@@ -173,9 +184,12 @@ def test_a_udp_source_and_ctrl_c_ends_cleanly_with_everything_archived(demo, tmp
     assert cmd.wait(15) == 0, "\n".join(cmd.lines)
     run = read_archive(latest_run(tmp_path / "arch"))
     assert run.estimate.num_rows == 20_000
-    # the same estimate as the replay of the same samples (counts scaled back exactly)
-    np.testing.assert_allclose(run.estimate.column("time").to_numpy()[:3] + 0.00075,
-                               demo["trace"].time[:3], atol=1e-9)
+    # the same estimate as the batch estimate of the same samples (counts scaled back exactly)
+    batch = estimate_force(demo["trace"].slice(0, 20_000), demo["stage"], demo["friction"],
+                           EstimatorSettings.for_machine(demo["machine"], demo["files"].method))
+    np.testing.assert_allclose(run.estimate.column("time").to_numpy(), batch.time, atol=1e-9)
+    np.testing.assert_allclose(run.estimate.column("force").to_numpy(), batch.force,
+                               rtol=1e-4, atol=1e-3)
 
 
 # -- in this process (a run in a thread) -----------------------------------------------------
@@ -207,7 +221,8 @@ def test_lost_late_and_restarted_udp_frames_are_counted_marked_and_the_stream_re
         assert h["breaks"] == 2
         assert h["estimated"] == 24 * 200
         assert h["stream"] == 2
-        assert made[0].resets == 2  # the monitors start over at each break
+        assert len(made) == 2  # the warm-up's (before serving) and the run's
+        assert made[-1].resets == 2  # the monitors start over at each break
         assert h["source"] == f"udp://127.0.0.1:{port}"
     finally:
         live.stop()
@@ -224,7 +239,7 @@ def test_mqtt_frames_in_events_out_and_the_broker_may_go_and_come_back(demo):
 
     with mosquitto(port) as broker:
         live = Running(settings(demo, f"mqtt://127.0.0.1:{port}/{topic}", machine=load_machine(
-            demo["frames_machine"]), monitors=limit_monitors(45.0)))
+            demo["frames_machine"]), monitors=limit_monitors(30.0)))
         watcher = paho.Client(paho.CallbackAPIVersion.VERSION2)
         watcher.on_message = on_message
         watcher.connect("127.0.0.1", port)
@@ -243,12 +258,12 @@ def test_mqtt_frames_in_events_out_and_the_broker_may_go_and_come_back(demo):
             assert h["breaks"] == 0
             assert h["frames"]["lost"] == 0
             events = live.run.pipeline.alarms.events
-            assert events, "the cut's force crosses 45 N"
+            assert events, "the cut's force crosses 30 N"
             wait_for(lambda: len(received) == len(events), 10, "the events on TOPIC/events")
             sent = [json.loads(p) for p in received]
             assert [e["time"] for e in sent] == [e["time"] for e in events]
             assert sent[0]["kind"] == "overload"
-            assert sent[0]["threshold"] == 45.0
+            assert sent[0]["threshold"] == 30.0
             assert b"online" in status
             # the broker goes away and comes back on the same port
             broker.terminate()
@@ -277,34 +292,32 @@ def test_mqtt_frames_in_events_out_and_the_broker_may_go_and_come_back(demo):
 def test_the_page_loads_updates_shows_the_alarm_in_time_and_survives_a_reload(demo, tmp_path):
     made = []
     live = Running(settings(demo, f"replay:{demo['files'].cut}",
-                            monitors=limit_monitors(45.0, armed_after=math.inf, made=made)))
+                            monitors=limit_monitors(30.0, armed_after=math.inf, made=made)))
     try:
         with chromium_page() as (page, errors):
             page.goto(live.run.url)
             page.wait_for_function("window.cutforce.updates > 20")
             armed = live.run.pipeline.newest_time + 0.2
-            made[0].armed_after = armed  # the alarm comes while the page watches
+            made[-1].armed_after = armed  # the alarm comes while the page watches
             header = page.evaluate("window.cutforce.lastHeader")
             assert header["arrays"][0][0] == "min"
             assert header["arrays"][0][1] > 500
             lat = page.evaluate("window.cutforce.latency")
             assert lat["n"] > 20
-            assert lat["p50"] > 0
-            assert lat["p95"] > 0
+            # the page's clock is synced to the command's by its fastest ping: latencies are
+            # known to within half that round trip (a few ms; more on a loaded machine)
+            sync = lat["rtt"] / 2000.0  # [s]
+            assert lat["p50"] > -sync
+            assert lat["p95"] > -sync
             # the alarm of the (test) monitor: listed, bannered, within 0.5 s of its time
             page.wait_for_function("window.cutforce.alarms.length > 0", timeout=15_000)
             alarm = page.evaluate("window.cutforce.alarms[0]")
             assert alarm["kind"] == "overload"
             assert alarm["time"] > armed - 0.01
-            # the page's clock is synced to the command's by its fastest ping: the latency is
-            # known to within half that round trip (a few ms; more on a loaded machine)
-            rtt = page.evaluate("window.cutforce.latency")["rtt"]  # [ms]
-            assert rtt is not None
-            sync = rtt / 2000.0
             assert -sync < alarm["shown_latency"] <= 0.5
             assert page.locator("#alarms tbody tr[data-kind=overload]").count() >= 1
             assert page.locator("#banner").is_visible()
-            assert "test monitor: force above 45 N" in page.locator("#banner-text").inner_text()
+            assert "test monitor: force above 30 N" in page.locator("#banner-text").inner_text()
             page.click("#windows button[data-window='0.2']")
             page.wait_for_function(
                 "Math.abs(window.cutforce.lastHeader.end - window.cutforce.lastHeader.start"
@@ -329,6 +342,32 @@ def test_the_page_loads_updates_shows_the_alarm_in_time_and_survives_a_reload(de
         live.stop()
     assert made
     assert not live.run.pipeline.counters.refused
+
+
+def test_a_breaking_flute_is_an_alarm_on_the_page_within_half_a_second(demo):
+    """The real tool monitors on the replayed cut: the page lists the breakage in time."""
+    live = Running(settings(demo, f"replay:{demo['files'].cut}",
+                            monitors=tool_monitors(ProcessInfo(7000.0, 2)),
+                            kinds=("breakage", "chipping", "chatter")))
+    broke = demo["files"].breakage_time
+    try:
+        with chromium_page() as (page, errors):
+            page.goto(live.run.url)
+            page.wait_for_function("window.cutforce.updates > 5")
+            assert live.run.pipeline.newest_time < broke, "the page came too late to watch"
+            page.wait_for_function("window.cutforce.alarms.length > 0", timeout=20_000)
+            alarm = page.evaluate("window.cutforce.alarms[0]")
+            assert alarm["kind"] == "breakage"
+            rev = 60.0 / 7000.0
+            assert broke - 0.1 * rev <= alarm["time"] <= broke + rev
+            sync = page.evaluate("window.cutforce.latency")["rtt"] / 2000.0
+            assert -sync < alarm["shown_latency"] <= 0.5
+            assert page.locator("#alarms tbody tr[data-kind=breakage]").count() == 1
+            assert "flute 0" in page.locator("#banner-text").inner_text()
+            assert errors == []
+    finally:
+        live.stop()
+    assert [e["kind"] for e in live.run.pipeline.alarms.events] == ["breakage"]
 
 
 def test_the_sender_in_docs_live_md_feeds_a_udp_source(demo):

@@ -3,7 +3,8 @@
 Usage::
 
     cutforce live --machine M --stage S --friction F [--method medob|kalman]
-        --spindle-speed RPM --flutes Z --source SRC [--host H] [--port P]
+        --spindle-speed RPM --flutes Z [--force-limit N] [--no-monitors] --source SRC
+        [--host H] [--port P]
         [--events E.jsonl] [--archive DIR] [--exit-at-end] [--rate R]
     cutforce live --demo [--port P] [--rate R] [--exit-at-end]
 
@@ -47,6 +48,11 @@ _SOURCE_HELP = ("replay:FILE (any file the readers take, paced in real time), ud
 @click.option("--spindle-speed", type=click.FloatRange(min=0, min_open=True), metavar="RPM",
               help="Spindle speed [min^-1] (tooth-pass harmonics, per-tooth peaks, monitors).")
 @click.option("--flutes", type=click.IntRange(min=1), metavar="Z", help="Flutes of the tool.")
+@click.option("--force-limit", type=click.FloatRange(min=0, min_open=True), metavar="N",
+              help="Overload alarm above this cutting force [N] (default: no overload limit).")
+@click.option("--monitors/--no-monitors", default=True, show_default=True,
+              help="Run the tool monitors (breakage, chipping, chatter, overload) on the"
+              " estimate.")
 @click.option("--source", "source_text", metavar="SRC", help=_SOURCE_HELP)
 @click.option("--host", default="127.0.0.1", show_default=True,
               help="Address the page is served on; 0.0.0.0 serves every network interface.")
@@ -61,7 +67,8 @@ _SOURCE_HELP = ("replay:FILE (any file the readers take, paced in real time), ud
 @click.option("--rate", type=click.FloatRange(min=0, min_open=True), default=1.0,
               show_default=True, help="Replay R times faster (R < 1: slower).")
 @click.option("--demo", is_flag=True,
-              help="Replay a simulated 60 s cut (files made in --demo-dir on first use).")
+              help="Replay a simulated 60 s cut in which a flute breaks half-way (files made in"
+              " --demo-dir on first use; the Kalman observer unless --method is given).")
 @click.option("--demo-dir", type=click.Path(file_okay=False, path_type=Path),
               default=Path("cutforce-live-demo"), show_default=True,
               help="Folder of the demo's files.")
@@ -72,6 +79,8 @@ def live_command(
     method: str,
     spindle_speed: float | None,
     flutes: int | None,
+    force_limit: float | None,
+    monitors: bool,
     source_text: str | None,
     host: str,
     port: int,
@@ -94,11 +103,13 @@ def live_command(
     from cutforce.friction import load_friction
     from cutforce.identification.stage_file import load_stage
     from cutforce.live import LiveRun, LiveSettings, parse_source
+    from cutforce.live.monitors import tool_monitors
     from cutforce.machine import load_machine
+    from cutforce.monitoring import ProcessInfo
 
     err = stderr()
     if demo:
-        from cutforce.live_demo import prepare_live_demo
+        from cutforce.live_demo import LIVE_DEMO_METHOD, prepare_live_demo
 
         given = [name for name, v in (("--machine", machine_path), ("--stage", stage_path),
                                       ("--friction", friction_path), ("--source", source_text))
@@ -106,12 +117,16 @@ def live_command(
         if given:
             raise click.UsageError(f"--demo makes its own files; drop {', '.join(given)}")
         with fail_on_error(), TraceProgress(err, "live demo: making the files") as progress:
-            files, made = prepare_live_demo(demo_dir, progress=lambda what: TraceProgress(
-                err, f"live demo: {what}"))  # fmt: skip
+            ctx = click.get_current_context()
+            if ctx.get_parameter_source("method") is click.core.ParameterSource.DEFAULT:
+                method = LIVE_DEMO_METHOD
+            files, made = prepare_live_demo(demo_dir, method=method, progress=lambda what:
+                                            TraceProgress(err, f"live demo: {what}"))  # fmt: skip
             progress(1.0)
         click.echo(f"demo files {'written to' if made else 'found in'} {files.folder}:"
-                   f" a {files.duration:g} s cut at {files.spindle_speed:g} min^-1,"
-                   f" {files.flutes} flutes")
+                   f" a {files.duration:g} s cut at {files.spindle_speed:g} min^-1 ({method}),"
+                   f" {files.flutes} flutes; flute 0 breaks at {files.breakage_time:.2f} s of"
+                   " the replay (watch for the alarm)")
         machine_path, stage_path, friction_path = files.machine, files.stage, files.friction
         source_text = f"replay:{files.cut}"
         spindle_speed = spindle_speed or files.spindle_speed
@@ -138,12 +153,16 @@ def live_command(
             warn(err, "no --friction map: the estimate includes the friction force")
         run_info = {"machine": str(machine_path), "stage": str(stage_path),
                     "friction": str(friction_path or ""), "method": method,
-                    "lag_compensation": settings.lag_compensation}  # fmt: skip
+                    "lag_compensation": settings.lag_compensation,
+                    "force_limit": force_limit, "monitors": monitors}  # fmt: skip
+        process = ProcessInfo(spindle_speed, flutes, force_limit=force_limit)
+        kinds = ("breakage", "chipping", "chatter") + (("overload",) if force_limit else ())
         live = LiveRun(LiveSettings(
             machine=machine, stage=stage, friction=fmap, settings=settings,
             spindle_speed=spindle_speed, flutes=flutes, source=source, host=host, port=port,
             events=events_path, archive=archive_dir, exit_at_end=exit_at_end, rate=rate,
-            monitors=None, run_info=run_info,
+            monitors=tool_monitors(process) if monitors else None,
+            kinds=kinds if monitors else (), run_info=run_info,
         ), log=lambda line: click.echo(line))  # fmt: skip
         if live.archive_folder is not None:
             click.echo(f"archive: {live.archive_folder}")

@@ -294,6 +294,24 @@ class LivePipeline:
         self._last_entered = block.entered
         return self._monitor(estimate, position)
 
+    def warm_up(self, sample_period: float = 50e-6, samples: int = 4000) -> None:
+        """Run throwaway monitors on a synthetic chunk, so that their first real chunk does not
+        wait for numba to compile or load its kernels (a second or more) while the page waits.
+
+        Parameters
+        ----------
+        sample_period : float
+            [s] of the synthetic chunk (any value: the kernels are compiled per type).
+        samples : int
+            Length of the synthetic chunk.
+        """
+        if self._monitor_factory is None:
+            return
+        t = np.arange(samples) * sample_period
+        chunk = MonitorChunk(t, np.zeros(samples), np.ones(samples, dtype=bool), t * 1e-3)
+        for monitor in self._monitor_factory(sample_period, 0.0):
+            monitor.process(chunk)
+
     def _restart(self, block: Block) -> None:
         """Start estimator, monitors and view over: continuity breaks before ``block``."""
         if self.stream >= 0:

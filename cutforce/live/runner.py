@@ -178,6 +178,7 @@ class LiveRun:
             StreamingEstimator(s.stage, s.friction, s.settings), s.spindle_speed, s.flutes,
             monitors=s.monitors, sinks=sinks, archive=archive, rate=rate, kinds=s.kinds,
         )  # fmt: skip
+        self.pipeline.warm_up()
         config = {**s.run_info, "source": self.source.description,
                   "spindle_speed": s.spindle_speed, "flutes": s.flutes,
                   "method": s.settings.method, "rate": rate, "kinds": list(s.kinds)}  # fmt: skip
