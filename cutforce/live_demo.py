@@ -25,7 +25,13 @@ from cutforce.io import save_trace
 from cutforce.io.atomic import atomic_write_text
 from cutforce.studies import DISCARD_RUNS, IDLE_RUNS, run_seed
 
-__all__ = ["LIVE_DEMO_DURATION", "LIVE_DEMO_METHOD", "LIVE_DEMO_SPEED", "LiveDemoFiles", "prepare_live_demo"]
+__all__ = [
+    "LIVE_DEMO_DURATION",
+    "LIVE_DEMO_METHOD",
+    "LIVE_DEMO_SPEED",
+    "LiveDemoFiles",
+    "prepare_live_demo",
+]
 
 LIVE_DEMO_SPEED = 7000.0
 """[min⁻¹] The paper's speed with a visible runout line (119 Hz) beside the 233 Hz tooth pass."""

@@ -295,8 +295,10 @@ class LivePipeline:
         return self._monitor(estimate, position)
 
     def warm_up(self, sample_period: float = 50e-6, samples: int = 4000) -> None:
-        """Run throwaway monitors on a synthetic chunk, so that their first real chunk does not
-        wait for numba to compile or load its kernels (a second or more) while the page waits.
+        """Run throwaway monitors once on a synthetic chunk (numba kernels loaded).
+
+        Their first real chunk then does not wait for numba to compile or load the kernels
+        (a second or more) while the page waits.
 
         Parameters
         ----------
