@@ -326,8 +326,6 @@ def test_the_page_loads_updates_shows_the_alarm_in_time_and_survives_a_reload(de
             target = tmp_path / "live.png"
             page.screenshot(path=str(target))
             assert target.stat().st_size > 20_000
-            if os.environ.get("CUTFORCE_DOCS_SCREENSHOT") == "1":  # docs/live.png, on request
-                shutil.copyfile(target, DOCS / "live.png")
             # the browser goes and comes back: the command goes on, the page resumes
             before = live.status()["health"]["samples"]
             page.reload()
@@ -344,7 +342,7 @@ def test_the_page_loads_updates_shows_the_alarm_in_time_and_survives_a_reload(de
     assert not live.run.pipeline.counters.refused
 
 
-def test_a_breaking_flute_is_an_alarm_on_the_page_within_half_a_second(demo):
+def test_a_breaking_flute_is_an_alarm_on_the_page_within_half_a_second(demo, tmp_path):
     """The real tool monitors on the replayed cut: the page lists the breakage in time."""
     live = Running(settings(demo, f"replay:{demo['files'].cut}",
                             monitors=tool_monitors(ProcessInfo(7000.0, 2)),
@@ -365,6 +363,12 @@ def test_a_breaking_flute_is_an_alarm_on_the_page_within_half_a_second(demo):
             assert page.locator("#alarms tbody tr[data-kind=breakage]").count() == 1
             assert "flute 0" in page.locator("#banner-text").inner_text()
             assert errors == []
+            time.sleep(0.5)
+            target = tmp_path / "live.png"
+            page.screenshot(path=str(target))
+            assert target.stat().st_size > 20_000
+            if os.environ.get("CUTFORCE_DOCS_SCREENSHOT") == "1":  # docs/live.png, on request
+                shutil.copyfile(target, DOCS / "live.png")
     finally:
         live.stop()
     assert [e["kind"] for e in live.run.pipeline.alarms.events] == ["breakage"]
