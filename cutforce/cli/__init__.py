@@ -34,6 +34,9 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "live": ("cutforce.cli.live:live_command",
              "Show the estimated force, its spectrum and the monitors' alarms on a live web"
              " page."),
+    "monitor": ("cutforce.cli.monitor:monitor_command",
+                "Monitor each TRACE for breakage, chipping, chatter, overload, air cut and"
+                " wear."),
     "report": ("cutforce.cli.report:report_command",
                "Write one self-contained HTML report (figures embedded) from your files."),
     "simulate": ("cutforce.cli.simulate:simulate",

@@ -14,6 +14,7 @@ import re
 import shlex
 import time
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
 from typing import TYPE_CHECKING, Any
@@ -27,10 +28,16 @@ from cutforce.methods import METHODS  # light: the registry loads no observer
 if TYPE_CHECKING:
     from rich.progress import Progress, TaskID
 
+    from cutforce.estimation import EstimatorSettings
+    from cutforce.friction import FrictionMap
+    from cutforce.machine import Machine
+    from cutforce.stage import StageParameters
+
 __all__ = [
     "MACHINE_HELP",
     "RESAMPLE_HELP",
     "TRACE_SUFFIXES",
+    "EstimatorFiles",
     "TraceProgress",
     "check_trace_suffix",
     "command_line",
@@ -38,6 +45,7 @@ __all__ = [
     "error_line",
     "fail_on_error",
     "fmt",
+    "load_estimator",
     "machine_option",
     "method_option",
     "numbers_option",
@@ -66,9 +74,9 @@ def stage_option(help: str = "Stage file written by cutforce identify.") -> Any:
                         type=click.Path(dir_okay=False, path_type=Path), help=help)
 
 
-def method_option(help: str) -> Any:
+def method_option(help: str, default: str = "medob") -> Any:
     """Return the ``--method NAME`` option: a registered method, default ``medob``."""
-    return click.option("--method", type=click.Choice(tuple(METHODS)), default="medob",
+    return click.option("--method", type=click.Choice(tuple(METHODS)), default=default,
                         show_default=True, help=help)
 
 
@@ -88,6 +96,78 @@ def resample_option(help: str = RESAMPLE_HELP) -> Any:
     """
     return click.option("--resample", type=click.Choice(("hold", "linear")), default=None,
                         help=help)
+
+
+@dataclass(frozen=True)
+class EstimatorFiles:
+    """What an estimating command read from its files (:func:`load_estimator`).
+
+    Parameters
+    ----------
+    machine : Machine
+    stage : StageParameters
+    settings : EstimatorSettings
+    friction : FrictionMap or None
+    """
+
+    machine: Machine
+    stage: StageParameters
+    settings: EstimatorSettings
+    friction: FrictionMap | None
+
+
+def load_estimator(
+    machine_path: Path,
+    stage_path: Path,
+    friction_path: Path | None,
+    method: str,
+    console: Console,
+    lag_compensation: bool = True,
+) -> EstimatorFiles:
+    """Read the machine, stage and friction files of an estimate; warn about the friction map.
+
+    What ``cutforce estimate``, ``monitor`` and ``live`` share: the settings for the
+    machine, the friction map checked against them and the stage (each problem a
+    ``warning: ...`` line on ``console``), or a warning that there is no map.
+
+    Parameters
+    ----------
+    machine_path, stage_path : Path
+        Machine file (TOML) and stage file (``cutforce identify``).
+    friction_path : Path, optional
+        Friction map (``cutforce friction``).
+    method : str
+        Estimator.
+    console : rich.console.Console
+        Where warnings go.
+    lag_compensation : bool
+        Current-response filter and dead-time alignment.
+
+    Returns
+    -------
+    EstimatorFiles
+
+    Raises
+    ------
+    ValueError, OSError
+        A file that cannot be read, naming it.
+    """
+    from cutforce.estimation import EstimatorSettings, check_friction
+    from cutforce.friction import load_friction
+    from cutforce.identification.stage_file import load_stage
+    from cutforce.machine import load_machine
+
+    machine = load_machine(machine_path)
+    stage = load_stage(stage_path, machine)
+    settings = EstimatorSettings.for_machine(machine, method, lag_compensation)
+    fmap = None
+    if friction_path is not None:
+        fmap = load_friction(friction_path)
+        for message in check_friction(fmap, settings, stage, str(friction_path)):
+            warn(console, message)
+    else:
+        warn(console, "no --friction map: the estimate includes the friction force")
+    return EstimatorFiles(machine, stage, settings, fmap)
 
 
 def stderr() -> Console:

@@ -38,6 +38,7 @@ from cutforce.cli.common import (
     error_line,
     fail_on_error,
     fmt,
+    load_estimator,
     machine_option,
     method_option,
     resample_option,
@@ -127,9 +128,6 @@ def estimate(
     from cutforce import estimation
     from cutforce.batch import map_tasks
     from cutforce.evaluation import SCORE_MARGIN
-    from cutforce.friction import load_friction
-    from cutforce.identification.stage_file import load_stage
-    from cutforce.machine import load_machine
 
     if serial and scheduler is not None:
         raise click.UsageError("--serial and --scheduler exclude each other")
@@ -139,16 +137,9 @@ def estimate(
                                  " name", param_hint="'-o' / '--output'")
     console, err = Console(), stderr()
     with fail_on_error():
-        machine = load_machine(machine_path)
-        stage = load_stage(stage_path, machine)
-        settings = estimation.EstimatorSettings.for_machine(machine, method, not no_lag)
-        fmap = None
-        if friction_path is not None:
-            fmap = load_friction(friction_path)
-            for message in estimation.check_friction(fmap, settings, stage, str(friction_path)):
-                warn(err, message)
-        else:
-            warn(err, "no --friction map: the estimate includes the friction force")
+        files = load_estimator(machine_path, stage_path, friction_path, method, err,
+                               lag_compensation=not no_lag)  # fmt: skip
+        machine, stage, settings, fmap = files.machine, files.stage, files.settings, files.friction
         outputs, folder = estimation.output_paths(list(traces), output, fmt)
         if folder:
             output.mkdir(exist_ok=True)

@@ -24,9 +24,9 @@ from cutforce.cli.common import (
     MACHINE_HELP,
     TraceProgress,
     fail_on_error,
+    load_estimator,
     method_option,
     stderr,
-    warn,
 )
 
 __all__ = ["live_command"]
@@ -90,11 +90,7 @@ def live_command(
     shown and restart the estimate; a browser or a sender may go and come back. Ctrl-C
     ends it.
     """
-    from cutforce.estimation import EstimatorSettings, check_friction
-    from cutforce.friction import load_friction
-    from cutforce.identification.stage_file import load_stage
     from cutforce.live import LiveRun, LiveSettings, parse_source
-    from cutforce.machine import load_machine
 
     err = stderr()
     if demo:
@@ -126,16 +122,8 @@ def live_command(
     except ValueError as exc:
         raise click.BadParameter(str(exc), param_hint="'--source'") from None
     with fail_on_error():
-        machine = load_machine(machine_path)
-        stage = load_stage(stage_path, machine)
-        settings = EstimatorSettings.for_machine(machine, method)
-        fmap = None
-        if friction_path is not None:
-            fmap = load_friction(friction_path)
-            for message in check_friction(fmap, settings, stage, str(friction_path)):
-                warn(err, message)
-        else:
-            warn(err, "no --friction map: the estimate includes the friction force")
+        files = load_estimator(machine_path, stage_path, friction_path, method, err)
+        machine, stage, settings, fmap = files.machine, files.stage, files.settings, files.friction
         run_info = {"machine": str(machine_path), "stage": str(stage_path),
                     "friction": str(friction_path or ""), "method": method,
                     "lag_compensation": settings.lag_compensation}  # fmt: skip

@@ -24,7 +24,8 @@ one module per step:
 * :mod:`~cutforce.estimation.estimates`: estimate files (:func:`write_estimate`,
   streamed :class:`EstimateWriter`, :func:`load_estimate`; the layout is documented there).
 * :mod:`~cutforce.estimation.jobs`: one input, one output file per batch task
-  (:func:`run_estimate`, for :mod:`cutforce.batch`).
+  (:func:`run_estimate`, for :mod:`cutforce.batch`; in memory with its trace:
+  :func:`estimate_file`).
 
 Every public name is importable from here.
 """
@@ -55,7 +56,15 @@ from cutforce.estimation.friction import (
     select_friction,
     stage_fingerprint,
 )
-from cutforce.estimation.jobs import EstimateJob, EstimateSummary, output_paths, run_estimate
+from cutforce.estimation.jobs import (
+    EstimateJob,
+    EstimateSummary,
+    TraceEstimate,
+    estimate_file,
+    feed_speed_warning,
+    output_paths,
+    run_estimate,
+)
 from cutforce.estimation.motion import (
     FEED_TOLERANCE,
     TRAJECTORY_OVERLAP,
@@ -75,9 +84,9 @@ __all__ = [
     "CutComparison", "EstimateFile", "EstimateJob", "EstimateRun", "EstimateSummary",
     "EstimateWriter", "EstimatorDesign", "EstimatorSettings", "FeedTracker", "FrictionChoice",
     "RunSource", "SpeedHistogram", "SpindleSweepRecord", "SpindleSweepResult",
-    "StreamingEstimator", "TraceFile", "build_friction_map", "check_feed_motions",
-    "check_friction", "check_idle_trajectory", "check_sample_periods", "compare_cut",
-    "estimate_force", "feed_motion", "friction_maps", "load_estimate", "output_paths",
-    "read_trace", "read_traces", "run_estimate", "select_friction", "stage_fingerprint",
-    "write_estimate",
+    "StreamingEstimator", "TraceEstimate", "TraceFile", "build_friction_map",
+    "check_feed_motions", "check_friction", "check_idle_trajectory", "check_sample_periods",
+    "compare_cut", "estimate_file", "estimate_force", "feed_motion", "feed_speed_warning",
+    "friction_maps", "load_estimate", "output_paths", "read_trace", "read_traces",
+    "run_estimate", "select_friction", "stage_fingerprint", "write_estimate",
 ]  # fmt: skip

@@ -18,15 +18,19 @@ from cutforce.estimation.design import EstimatorSettings
 from cutforce.estimation.estimates import OUTPUT_SUFFIXES, EstimateWriter
 from cutforce.estimation.estimator import StreamingEstimator
 from cutforce.estimation.motion import FEED_TOLERANCE, FeedTracker
+from cutforce.estimation.reading import read_trace
 from cutforce.evaluation.streaming import StreamingScore
 from cutforce.friction.map import FrictionMap
 from cutforce.io import open_trace
 from cutforce.io.prefetch import read_ahead
 from cutforce.io.readers import DEFAULT_CHUNK_SIZE
 from cutforce.machine import Machine
+from cutforce.observers import ForceEstimate
 from cutforce.stage import StageParameters
+from cutforce.trace import Trace
 
-__all__ = ["EstimateJob", "EstimateSummary", "output_paths", "run_estimate"]
+__all__ = ["EstimateJob", "EstimateSummary", "TraceEstimate", "estimate_file",
+           "feed_speed_warning", "output_paths", "run_estimate"]  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -135,17 +139,8 @@ def run_estimate(job: EstimateJob) -> EstimateSummary:
                 f"{job.source}: no valid estimate in {scores.samples} samples (too short for"
                 " the observer's start-up, or never moving at the friction map's feed)"
             )
-    warnings = []
-    if tracker is not None and made is not None:
-        try:
-            speed = tracker.result().feed_speed
-        except ValueError:
-            speed = math.nan
-        if math.isfinite(speed) and abs(speed / made - 1.0) > FEED_TOLERANCE:
-            warnings.append(
-                f"{job.source}: the table moves at {speed * 1e3:.3g} mm/s, the friction"
-                f" map was made at {made * 1e3:.3g} mm/s (friction changes with speed)"
-            )
+    warning = None if tracker is None else feed_speed_warning(tracker, job.friction, job.source)
+    warnings = [] if warning is None else [warning]
     score = scores.result()
     return EstimateSummary(
         source=str(job.source), output=str(job.output), samples=scores.samples,
@@ -153,6 +148,101 @@ def run_estimate(job: EstimateJob) -> EstimateSummary:
         error_std=score.error_std, has_reference=bool(scores.has_reference),
         delay=estimator.delay, warnings=tuple(warnings),
     )
+
+
+def feed_speed_warning(
+    tracker: FeedTracker, friction: FrictionMap | None, source: str | os.PathLike[str]
+) -> str | None:
+    """Return the warning for a trace moving at another feed than its friction map's.
+
+    Parameters
+    ----------
+    tracker : FeedTracker
+        Fed the whole trace.
+    friction : FrictionMap, optional
+        The map (None, or one without a feed speed: no warning).
+    source : path-like
+        The trace's file, for the message.
+
+    Returns
+    -------
+    str or None
+        One line, if the feeds differ by more than
+        :data:`~cutforce.estimation.motion.FEED_TOLERANCE`.
+    """
+    made = None if friction is None else friction.feed_speed
+    if made is None:
+        return None
+    try:
+        speed = tracker.result().feed_speed
+    except ValueError:
+        return None
+    if math.isfinite(speed) and abs(speed / made - 1.0) > FEED_TOLERANCE:
+        return (f"{source}: the table moves at {speed * 1e3:.3g} mm/s, the friction map was"
+                f" made at {made * 1e3:.3g} mm/s (friction changes with speed)")
+    return None
+
+
+@dataclass(frozen=True)
+class TraceEstimate:
+    """One input estimated in memory (:func:`estimate_file`).
+
+    Parameters
+    ----------
+    trace : Trace
+        What was logged (read with the machine file, ``force_true`` dropped).
+    estimate : ForceEstimate
+        Its force estimate.
+    warnings : tuple of str
+        For the user (a feed other than the friction map's).
+    """
+
+    trace: Trace
+    estimate: ForceEstimate
+    warnings: tuple[str, ...] = ()
+
+
+def estimate_file(
+    source: str | os.PathLike[str],
+    machine: Machine,
+    stage: StageParameters,
+    settings: EstimatorSettings,
+    friction: FrictionMap | None = None,
+    resample: str | None = None,
+) -> TraceEstimate:
+    """Read one input and estimate its force as :func:`run_estimate` does, in memory.
+
+    The same reading (``machine.signals``, ``force_true`` dropped), estimator and feed check
+    as ``cutforce estimate``, for callers that need the whole estimate with the logged
+    trace (the monitors need the table position).
+
+    Parameters
+    ----------
+    source : path-like
+        A cutforce trace or a CNC export.
+    machine, stage, settings, friction, resample
+        As in :class:`EstimateJob`.
+
+    Returns
+    -------
+    TraceEstimate
+
+    Raises
+    ------
+    ValueError
+        One line naming the file (and the column or row), also when no sample is valid.
+    """
+    trace = read_trace(source, machine, resample=resample)
+    estimate = StreamingEstimator(stage, friction, settings).process(trace)
+    if not estimate.valid.any():
+        raise ValueError(
+            f"{source}: no valid estimate in {len(estimate)} samples (too short for the"
+            " observer's start-up, or never moving at the friction map's feed)"
+        )
+    tracker = FeedTracker()
+    tracker.add(trace)
+    warning = feed_speed_warning(tracker, friction, source)
+    return TraceEstimate(trace, estimate, () if warning is None else (warning,))
 
 
 def output_paths(

@@ -10,6 +10,8 @@ gives (time, force, validity) and the table position, chunk by chunk, and report
                               delay=estimate.delay)
     write_events("events.jsonl", result.events)
 
+From files (a trace estimated here, or an estimate file): :func:`read_monitor_input`.
+
 Teach-in: monitor good parts without a reference, learn ``TeachIn([r.part for r in good])``
 and pass it as ``reference=`` to monitor later parts (envelopes, air cut, wear trend).
 """
@@ -24,6 +26,7 @@ from cutforce.monitoring.events import (
     read_events,
     write_events,
 )
+from cutforce.monitoring.inputs import MonitorFile, is_estimate_file, read_monitor_input
 from cutforce.monitoring.overload import OverloadMonitor
 from cutforce.monitoring.path import PathProfile, PathTracker
 from cutforce.monitoring.spindle import (
@@ -49,6 +52,7 @@ __all__ = [
     "EnvelopeMonitor",
     "MonitorConfig",
     "MonitorEvent",
+    "MonitorFile",
     "MonitorInput",
     "MonitorResult",
     "OverloadMonitor",
@@ -65,8 +69,10 @@ __all__ = [
     "WearTrend",
     "check_spindle_speed",
     "find_tooth_pass",
+    "is_estimate_file",
     "monitor_estimate",
     "monitor_input",
     "read_events",
+    "read_monitor_input",
     "write_events",
 ]

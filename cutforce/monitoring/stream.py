@@ -35,6 +35,7 @@ from cutforce.monitoring._layout import (
     E_THRESHOLD,
     E_TIME,
     E_VALUE,
+    FLAG_ENGAGED,
     KIND_BREAKAGE,
 )
 from cutforce.monitoring.chatter import ChatterMonitor
@@ -386,5 +387,12 @@ def monitor_estimate(
                           wear=wear, delay=delay, keep_teeth=keep_teeth)  # fmt: skip
     monitor.process(data)
     result = monitor.finish()
+    teeth = result.teeth
+    if keep_teeth and len(teeth) and not np.any(teeth.flags & FLAG_ENGAGED):
+        warnings.append(
+            f"breakage and chipping not judged: none of the {len(teeth)} teeth looked like"
+            " engaged cutting (an air cut, or an estimate too noisy per tooth: the monitors"
+            " were designed on the kalman estimate)"
+        )
     return MonitorResult(result.events, result.teeth, result.part,
                          tuple(warnings) + result.warnings, process)  # fmt: skip
