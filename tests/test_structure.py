@@ -214,7 +214,7 @@ def imported_modules(*args: str, cwd: Path | None = None) -> tuple[set[str], str
 
 @pytest.mark.parametrize("args", [("--help",), ("estimate", "--help"), ("friction", "--help"),
                                   ("inspect", "--help"), ("identify", "--help"),
-                                  ("live", "--help")])
+                                  ("live", "--help"), ("monitor", "--help")])
 def test_help_of_the_real_machine_commands_loads_no_study_code(args):
     names, out = imported_modules(*args)
     assert "Usage:" in out
@@ -226,7 +226,7 @@ def test_help_of_the_real_machine_commands_loads_no_study_code(args):
 
 
 def test_the_real_machine_chain_loads_no_study_code(tmp_path):
-    """identify → friction → estimate on files, each in its own process, as a user runs them."""
+    """identify → friction → estimate → monitor on files, each in its own process."""
     from cutforce.io import save_trace
     from cutforce.simulation import catalog_machine, load_preset, simulate
 
@@ -249,11 +249,15 @@ def test_the_real_machine_chain_loads_no_study_code(tmp_path):
              ("friction", "idle1.parquet", "idle2.parquet", "idle3.parquet", *m,
               "--stage", "stage.toml", "--discard", "1", "-o", "friction.parquet"),
              ("estimate", "cut.parquet", *m, "--stage", "stage.toml",
-              "--friction", "friction.parquet", "-o", "force.csv")]
+              "--friction", "friction.parquet", "-o", "force.csv"),
+             ("monitor", "cut.parquet", *m, "--stage", "stage.toml", "--friction",
+              "friction.parquet", "--method", "medob", "--spindle-speed", "7000", "--flutes",
+              "2", "-o", "events.jsonl")]
     for step in steps:
         names, _ = imported_modules(*step, cwd=tmp_path)
         assert sorted(n for n in names if n.startswith(REAL_MACHINE_PATH)) == [], step[0]
     assert (tmp_path / "force.csv").is_file()
+    assert (tmp_path / "events.jsonl").is_file()
 
 
 # -- the method registry ---------------------------------------------------------------------

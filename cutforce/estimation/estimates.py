@@ -281,9 +281,31 @@ def load_estimate(path: str | os.PathLike[str]) -> EstimateFile:
     lines = path.read_text(encoding="utf-8").splitlines()
     names = lines[0].split(",")
     rows = [line.split(",") for line in lines[1:] if line]
+    for r, row in enumerate(rows, start=2):
+        if len(row) != len(names):
+            raise ValueError(f"{path}: row {r} has {len(row)} cells, the header {len(names)}")
     columns = {}
     for i, name in enumerate(names):
         cells = [row[i] for row in rows]
-        columns[name] = (np.array([c == "true" for c in cells], dtype=bool) if name == "valid"
-                         else np.array(cells, dtype=np.float64))
+        if name == "valid":
+            bad = [k for k, c in enumerate(cells) if c not in ("true", "false")]
+            if bad:
+                raise ValueError(f"{path}: column 'valid', row {bad[0] + 2}: {cells[bad[0]]!r}"
+                                 " is not true or false")
+            columns[name] = np.array([c == "true" for c in cells], dtype=bool)
+            continue
+        try:
+            columns[name] = np.array(cells, dtype=np.float64)
+        except ValueError:
+            k = next(k for k, c in enumerate(cells) if not _is_float(c))
+            raise ValueError(f"{path}: column {name!r}, row {k + 2}: {cells[k]!r} is not a"
+                             " number") from None
     return EstimateFile(columns, {}, path)
+
+
+def _is_float(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True

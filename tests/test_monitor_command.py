@@ -1,0 +1,173 @@
+"""``cutforce monitor`` end to end on small simulated files (written once per module).
+
+The user's files as ``cutforce demo`` writes them (machine file, identified stage, a Kalman
+friction map from idle runs), then process scenarios of the virtual stage logged without
+their truth: the truth (when the flute broke) is read only to judge the command.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from types import SimpleNamespace
+
+import pytest
+from click.testing import CliRunner
+
+from cutforce import cli, simulation
+from cutforce.demo import identify_virtual_stage
+from cutforce.estimation import EstimatorSettings, build_friction_map, read_traces
+from cutforce.friction import save_friction
+from cutforce.io import save_trace
+from cutforce.monitoring import read_events
+
+SPEED = 7000.0  # min^-1
+FULL = 0.6  # s of full engagement: ~70 revolutions
+REV = 60.0 / SPEED
+
+
+def invoke(*args: object) -> object:
+    return CliRunner(env={"COLUMNS": "300"}).invoke(cli.main, [str(a) for a in args])
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory: pytest.TempPathFactory) -> SimpleNamespace:
+    root = tmp_path_factory.mktemp("monitor")
+    cfg = simulation.load_preset("paper2016")
+    ident = identify_virtual_stage(cfg, root, 1)
+    idle = []
+    for run in range(1, 4):
+        trace = simulation.simulate(cfg, "idle", spindle_speed=SPEED, run=run, seed=10 + run,
+                                    duration=FULL)
+        idle.append(save_trace(trace.without_truth(), root / f"idle{run}.parquet"))
+    settings = EstimatorSettings.for_machine(ident.machine, "kalman")
+    fmap = build_friction_map(read_traces(idle, ident.machine), ident.stage, settings,
+                              discard=1, stage_label="stage.toml")
+    save_friction(fmap, root / "friction.parquet")
+    truth = {}
+    parts = {"good1": ("straight", {}, FULL), "good2": ("straight", {}, FULL),
+             "good3": ("straight", {}, FULL), "broken": ("breakage", {}, FULL),
+             "short": ("straight", {}, 0.45)}
+    for k, (name, (scenario, params, duration)) in enumerate(parts.items()):
+        trace = simulation.simulate(cfg, scenario, spindle_speed=SPEED, run=4, seed=40 + k,
+                                    duration=duration, scenario_params=params)
+        truth[name] = trace.meta.extra
+        save_trace(trace.without_truth(), root / f"{name}.parquet")
+    return SimpleNamespace(root=root, truth=truth, machine=root / "machine.toml",
+                           stage=root / "stage.toml", friction=root / "friction.parquet")
+
+
+def monitor(files: SimpleNamespace, *inputs: object, speed: float = SPEED,
+            extra: tuple = ()) -> tuple[object, Path]:  # fmt: skip
+    out = files.root / "events.jsonl"
+    out.unlink(missing_ok=True)
+    args = ["monitor", *inputs, "--machine", files.machine, "--stage", files.stage,
+            "--friction", files.friction, "--spindle-speed", speed, "--flutes", 2,
+            "-o", out, *extra]
+    return invoke(*args), out
+
+
+def test_breakage_is_reported_after_the_break_within_a_few_revolutions(files):
+    result, out = monitor(files, files.root / "broken.parquet")
+    assert result.exit_code == 0, result.output + result.stderr
+    t_break = files.truth["broken"]["events"][0]["time"]
+    breakage = [e for e in read_events(out) if e.kind == "breakage"]
+    assert breakage, result.output
+    first = breakage[0]
+    assert first.severity == "alarm"
+    assert t_break <= first.detected_at <= t_break + 3 * REV
+    assert first.data["file"].endswith("broken.parquet")
+    # every line has the documented fields
+    record = json.loads(out.read_text().splitlines()[0])
+    assert {"time", "kind", "severity", "value", "threshold", "detail"} <= set(record)
+    assert "breakage" in result.stdout
+    assert "ALARM" in result.stdout
+
+
+def test_straight_cut_gives_no_alarm_and_report_is_self_contained(files):
+    report = files.root / "report.html"
+    result, out = monitor(files, files.root / "good1.parquet",
+                          extra=("--report", report))  # fmt: skip
+    assert result.exit_code == 0, result.output + result.stderr
+    assert [e for e in read_events(out) if e.severity == "alarm"] == []
+    html = report.read_text()
+    assert "data:image/png;base64," in html
+    assert "<script" not in html
+    assert "good1.parquet" in html
+
+
+def test_references_are_taught_and_the_parts_monitored_against_them(files):
+    report = files.root / "report-ref.html"
+    result, out = monitor(files, files.root / "good3.parquet", files.root / "broken.parquet",
+                          extra=("--reference", files.root / "good1.parquet", "--reference",
+                                 files.root / "good2.parquet", "--report", report))
+    assert result.exit_code == 0, result.output + result.stderr
+    events = read_events(out)
+    good = [e for e in events if e.data["file"].endswith("good3.parquet")]
+    assert [e for e in good if e.severity == "alarm"] == []
+    assert any(e.kind == "breakage" for e in events if e.data["file"].endswith("broken.parquet"))
+    assert "reference" in result.stdout
+    assert report.read_text().count("data:image/png;base64,") == 6  # 4 forces, 2 envelopes
+
+
+def test_a_reference_of_another_program_is_refused(files):
+    result, out = monitor(files, files.root / "good1.parquet",
+                          extra=("--reference", files.root / "short.parquet"))
+    assert result.exit_code == 1
+    lines = result.stderr.strip().splitlines()
+    assert lines[-1].startswith("error: ")
+    assert "good1.parquet" in lines[-1]
+    assert "another program" in lines[-1]
+    assert "short.parquet" in lines[-1]
+    assert not out.exists()
+
+
+def test_a_wrong_spindle_speed_warns_naming_both(files):
+    result, _ = monitor(files, files.root / "good1.parquet", speed=7500)
+    assert result.exit_code == 0, result.output + result.stderr
+    warning = " ".join(result.stderr.split())
+    assert "spindle speed 7500 min^-1" in warning
+    assert "7003 min^-1" in warning
+
+
+def test_an_estimate_file_is_monitored_like_its_trace(files):
+    est = files.root / "broken.force.parquet"
+    done = invoke("estimate", files.root / "broken.parquet", "--machine", files.machine,
+                  "--stage", files.stage, "--friction", files.friction, "--method", "kalman",
+                  "-o", est)
+    assert done.exit_code == 0, done.output + done.stderr
+    _from_trace, out = monitor(files, files.root / "broken.parquet")
+    expected = read_events(out)
+    result, out = monitor(files, est)
+    assert result.exit_code == 0, result.output + result.stderr
+    assert read_events(out) == [
+        type(e)(**{**e.__dict__, "data": {**e.data, "file": str(est)}}) for e in expected]
+
+
+def test_an_estimate_csv_without_position_warns_and_still_finds_the_breakage(files):
+    csv = files.root / "broken.force.csv"
+    done = invoke("estimate", files.root / "broken.parquet", "--machine", files.machine,
+                  "--stage", files.stage, "--friction", files.friction, "--method", "kalman",
+                  "-o", csv)
+    assert done.exit_code == 0, done.output + done.stderr
+    result, out = monitor(files, csv)
+    assert result.exit_code == 0, result.output + result.stderr
+    assert "without table position" in " ".join(result.stderr.split())
+    assert any(e.kind == "breakage" for e in read_events(out))
+    refused, _ = monitor(files, files.root / "good1.parquet", extra=("--reference", csv))
+    assert refused.exit_code == 1
+    assert "a reference needs the table position" in refused.stderr
+
+
+def test_a_bad_column_exits_1_with_one_line_and_writes_nothing(files):
+    bad = files.root / "bad.csv"
+    bad.write_text("time,force,valid\n0.0,1.0,true\n0.00005,abc,true\n0.0001,1.0,true\n")
+    report = files.root / "bad.html"
+    result, out = monitor(files, bad, extra=("--report", report))
+    assert result.exit_code == 1
+    lines = result.stderr.strip().splitlines()
+    assert lines[-1].startswith("error: ")
+    assert "bad.csv" in lines[-1]
+    assert "column 'force', row 3" in lines[-1]
+    assert not out.exists()
+    assert not report.exists()
