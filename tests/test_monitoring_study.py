@@ -67,3 +67,15 @@ def test_records_serialise_and_the_report_reads(study) -> None:
     text = format_report(study)
     for heading in ("Breakage", "Normal cutting", "Chatter", "Teach-in checks", "Wear series"):
         assert heading in text
+
+
+def test_the_study_command_quick_prints_the_report() -> None:
+    from click.testing import CliRunner
+
+    from cutforce import cli
+
+    result = CliRunner().invoke(cli.main, ["study", "monitoring", "--quick", "--seed", "1"])
+    assert result.exit_code == 0, result.output + result.stderr
+    assert "Monitoring study: preset paper2016, estimator kalman" in result.stdout
+    assert "| 12000 |" in result.stdout
+    assert "Teach-in checks:" in result.stdout

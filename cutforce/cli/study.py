@@ -1,8 +1,11 @@
-"""``cutforce study bandwidth|spindle-sweep``: run a study, print a rich table or JSON.
+"""``cutforce study bandwidth|spindle-sweep|monitoring``: run a study, print tables or JSON.
 
 ``--json`` prints one JSON array with one object per case, one case per line (method and
-frequency, or spindle speed, method and lag setting, plus the figures); otherwise a rich
-table goes to stdout. Progress goes to stderr.
+frequency, or spindle speed, method and lag setting, plus the figures; for ``monitoring``
+one monitored part with its events and the truth it is scored against); otherwise a rich
+table (``monitoring``: the markdown tables of
+:func:`~cutforce.studies.monitoring_score.format_report`) goes to stdout. Progress goes to
+stderr.
 """
 
 from __future__ import annotations
@@ -264,3 +267,67 @@ def spindle_sweep_command(
             click.echo(dump_records(result.to_records()))
         else:
             Console().print(spindle_sweep_table(result))
+
+
+@study.command("monitoring")
+@click.option(
+    "--preset", default="paper2016", show_default=True, help="Simulator preset name or TOML file."
+)
+@click.option(
+    "--speeds",
+    callback=numbers_option("spindle speed"),
+    help="Spindle speeds [min^-1], comma-separated (default: 1000,2000,4000,7000,10000,12000).",
+)
+@click.option("--method", type=click.Choice(("kalman", "medob", "dob")), default="kalman",
+              show_default=True, help="Estimator the monitors are fed by.")
+@STAGE_OPTION
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Base random seed (each part derives its own).")
+@click.option("--scheduler", metavar="ADDRESS",
+              help="Run the programs on this dask scheduler (default: a local cluster).")
+@click.option("--serial", is_flag=True, help="Run the programs one after another, without dask.")
+@click.option("--quick", is_flag=True,
+              help="A reduced run (12 000 min^-1, 8 s of normal cutting, 2 breakages, one"
+              " chatter part, 3 wear parts, serial): a smoke test, not the targets.")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON record per part.")
+def monitoring_command(
+    preset: str,
+    speeds: list[float] | None,
+    method: str,
+    stage_source: str,
+    seed: int,
+    scheduler: str | None,
+    serial: bool,
+    quick: bool,
+    as_json: bool,
+) -> None:
+    """Measure the tool monitors' targets on the virtual stage, through the user chain.
+
+    Breakage, chipping, the smallest chip, false alarms on normal cutting with the
+    legitimate changes, chatter, teach-in and wear (docs/monitoring.md). The full run (six
+    speeds, an hour of normal cutting, 777 parts) takes about five minutes on two cores.
+    """
+    from cutforce.studies.monitoring import DEFAULT_MONITOR_SPEEDS, monitoring_study
+    from cutforce.studies.monitoring_score import format_report
+
+    options: dict = {}
+    if quick:
+        options = {"normal_seconds": 8.0, "breakage_trials": 2, "chipping_trials": 0,
+                   "chip_trials": 0, "chatter_trials": 1, "wear_parts": 3}
+        speeds = speeds or [12000.0]
+        serial = serial or scheduler is None
+    if serial and scheduler is not None:
+        raise click.UsageError("--serial and --scheduler exclude each other")
+    with fail_on_error():
+        cfg = resolve_preset(preset)
+        stage = identified_stage(cfg, seed=seed) if stage_source == "identified" else None
+        with TraceProgress(Console(stderr=True), "monitoring study") as progress:
+            result = monitoring_study(
+                cfg, DEFAULT_MONITOR_SPEEDS if speeds is None else speeds, stage=stage,
+                method=method, seed=seed, scheduler=scheduler, serial=serial,
+                progress=progress, **options,
+            )  # fmt: skip
+        if as_json:
+            click.echo(dump_records([r.to_dict() for r in result.records]))
+        else:
+            click.echo(format_report(result))
