@@ -100,6 +100,14 @@ def is_estimate_file(path: str | os.PathLike[str]) -> bool:
     Parquet with the estimate provenance, or a ``.csv``/``.parquet`` whose columns are
     :data:`ESTIMATE_COLUMNS` plus optionally ``force_measured`` and ``table_position``.
     A file that cannot be read is not one (the trace reader then names the problem).
+
+    Parameters
+    ----------
+    path : path-like
+
+    Returns
+    -------
+    bool
     """
     path = Path(path)
     if path.suffix.lower() not in (".csv", ".parquet") or not path.is_file():

@@ -23,7 +23,8 @@ from cutforce.monitoring import MonitorEvent, MonitorResult, TeachIn
 from cutforce.reporting.figures import _figure, _png
 from cutforce.reporting.html import figure, page, paragraph, section, table
 
-__all__ = ["MonitoredFile", "render_monitor_report", "write_monitor_report"]
+__all__ = ["MonitoredFile", "envelope_png", "force_png", "render_monitor_report",
+           "write_monitor_report"]
 
 _SEVERITY_COLOR = {"alarm": "tab:red", "warning": "tab:orange", "info": "tab:gray"}
 _PLOT_POINTS = 4000  # min/max pairs per figure: no peak is lost, the PNG stays small
@@ -70,7 +71,17 @@ def _envelope_of_points(t: NDArray, f: NDArray, points: int) -> tuple[NDArray, N
 
 
 def force_png(item: MonitoredFile) -> bytes:
-    """Return the force over time with the events marked (PNG)."""
+    """Return the force over time with the events marked (PNG).
+
+    Parameters
+    ----------
+    item : MonitoredFile
+
+    Returns
+    -------
+    bytes
+        PNG image.
+    """
     fig = _figure(10.0, 3.4)
     ax = fig.add_subplot(1, 1, 1)
     valid = item.valid
@@ -95,7 +106,19 @@ def force_png(item: MonitoredFile) -> bytes:
 
 
 def envelope_png(item: MonitoredFile, reference: TeachIn) -> bytes:
-    """Return the part's cutting level along the path inside the taught band (PNG)."""
+    """Return the part's cutting level along the path inside the taught band (PNG).
+
+    Parameters
+    ----------
+    item : MonitoredFile
+        A part monitored against ``reference``.
+    reference : TeachIn
+
+    Returns
+    -------
+    bytes
+        PNG image.
+    """
     fig = _figure(10.0, 3.0)
     ax = fig.add_subplot(1, 1, 1)
     lo, hi = reference.band()
@@ -182,5 +205,17 @@ def write_monitor_report(
     *,
     command: str = "",
 ) -> Path:
-    """Write :func:`render_monitor_report` to ``path`` atomically; return the path."""
+    """Write :func:`render_monitor_report` to ``path`` atomically.
+
+    Parameters
+    ----------
+    path : path-like
+        The HTML file (its directory must exist).
+    files, reference, command
+        As for :func:`render_monitor_report`.
+
+    Returns
+    -------
+    Path
+    """
     return atomic_write_text(path, render_monitor_report(files, reference, command=command))
