@@ -17,8 +17,8 @@ Baselines in the same run: the same command with no browser (pipeline without th
 side), and the batch estimate of the same trace (``estimate_force``), as CPU per second of
 signal. Usage::
 
-    python benchmarks/bench_live.py [--duration 60] [--no-browser-baseline]
-    python benchmarks/bench_live.py --duration 600   # the 10-minute replay
+    python benchmarks/bench_live.py [--duration 60] [--passes 1] [--no-browser-baseline]
+    python benchmarks/bench_live.py --passes 10 --no-browser-baseline  # a 10-minute replay
 """
 
 from __future__ import annotations
@@ -161,7 +161,10 @@ def _q(values: list[float], q: float) -> float | None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--duration", type=float, default=60.0, help="s of cutting replayed")
+    parser.add_argument("--duration", type=float, default=60.0,
+                        help="s of cutting replayed (per pass)")
+    parser.add_argument("--passes", type=int, default=1,
+                        help="passes back and forth (1: one pass in which a flute breaks)")
     parser.add_argument("--folder", type=Path, default=Path("bench-live-files"))
     parser.add_argument("--no-browser-baseline", action="store_true")
     args = parser.parse_args()
@@ -173,7 +176,8 @@ def main() -> None:
     from cutforce.live_demo import prepare_live_demo
     from cutforce.machine import load_machine
 
-    files, _ = prepare_live_demo(args.folder / f"{args.duration:g}s", duration=args.duration)
+    files, _ = prepare_live_demo(args.folder / f"{args.duration:g}s-x{args.passes}",
+                                 duration=args.duration, passes=args.passes)
     trace = load_trace(files.cut)
     machine = load_machine(files.machine)
     stage, fmap = load_stage(files.stage, machine), load_friction(files.friction)
@@ -205,7 +209,8 @@ def main() -> None:
     dropped = len(trace) - full["archived"]
     print(f"  samples dropped: {dropped} (archived {full['archived']} of {len(trace)}),"
           f" exit {full['exit']}   target 0")
-    print(f"  monitor events: {full['events']} (flute 0 breaks at {files.breakage_time:.4f} s)")
+    print(f"  monitor events: {full['events']}"
+          + (f" (flute 0 breaks at {files.breakage_time:.4f} s)" if files.passes == 1 else ""))
     print(json.dumps({"batch_cpu": batch, **full}))
 
 

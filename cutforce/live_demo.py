@@ -23,6 +23,7 @@ from cutforce.estimation import EstimatorSettings, build_friction_map, read_trac
 from cutforce.friction import save_friction
 from cutforce.io import save_trace
 from cutforce.io.atomic import atomic_write_text
+from cutforce.simulation.scenarios import scenario_plan
 from cutforce.studies import DISCARD_RUNS, IDLE_RUNS, run_seed
 
 __all__ = [
@@ -62,7 +63,12 @@ class LiveDemoFiles:
     seed : int
     breakage_time : float
         [s] on the cut's clock: when flute 0 breaks (the simulator's truth, for the demo's
-        message and the tests; the estimator and the monitors never read it).
+        message and the tests; the estimator and the monitors never read it); NaN for a
+        cut of several passes.
+    passes : int
+        1: one slot pass in which a flute breaks half-way; more: that many passes back and
+        forth over the block (the ``reversal`` scenario, no tool event), each ``duration``
+        long — a long replay on a stroke of plausible length.
     """
 
     folder: Path
@@ -76,20 +82,22 @@ class LiveDemoFiles:
     duration: float
     seed: int
     breakage_time: float = float("nan")
+    passes: int = 1
 
     def parameters(self) -> dict[str, object]:
         """Return what the files were made with (``live-demo.json``)."""
         return {"preset": DEMO_PRESET, "method": self.method, "spindle_speed": self.spindle_speed,
                 "flutes": self.flutes, "duration": self.duration, "seed": self.seed,
-                "cut": "breakage"}  # fmt: skip
+                "cut": "breakage" if self.passes == 1 else f"reversal x{self.passes}"}
 
 
-def _files(folder: Path, method: str, speed: float, flutes: int, duration: float, seed: int
-           ) -> LiveDemoFiles:  # fmt: skip
+def _files(folder: Path, method: str, speed: float, flutes: int, duration: float, seed: int,
+           passes: int) -> LiveDemoFiles:  # fmt: skip
     tag = f"{round(speed):05d}"
     return LiveDemoFiles(folder, folder / "machine.toml", folder / "stage.toml",
                          folder / f"friction-{method}-{tag}.parquet",
-                         folder / f"cut-{tag}.parquet", method, speed, flutes, duration, seed)
+                         folder / f"cut-{tag}.parquet", method, speed, flutes, duration, seed,
+                         passes=passes)  # fmt: skip
 
 
 def prepare_live_demo(
@@ -99,6 +107,7 @@ def prepare_live_demo(
     spindle_speed: float = LIVE_DEMO_SPEED,
     duration: float = LIVE_DEMO_DURATION,
     seed: int = 0,
+    passes: int = 1,
     progress: ProgressFactory | None = None,
 ) -> tuple[LiveDemoFiles, bool]:
     """Make (or find) the demo's files.
@@ -115,6 +124,8 @@ def prepare_live_demo(
         [s] of full engagement of the cut (and of the idling runs).
     seed : int
         Base seed (:func:`~cutforce.studies.run_seed`).
+    passes : int
+        Passes of the cut (:class:`LiveDemoFiles`); the idling runs repeat its motion.
     progress : callable, optional
         Progress display factory.
 
@@ -127,7 +138,9 @@ def prepare_live_demo(
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     cfg = simulation.load_preset(DEMO_PRESET)
-    files = _files(folder, method, spindle_speed, cfg.cutting.flutes, duration, seed)
+    if passes < 1:
+        raise ValueError(f"passes must be >= 1, got {passes}")
+    files = _files(folder, method, spindle_speed, cfg.cutting.flutes, duration, seed, passes)
     marker = folder / "live-demo.json"
     present = all(p.is_file() for p in (files.machine, files.stage, files.friction, files.cut))
     if present and marker.is_file():
@@ -137,10 +150,14 @@ def prepare_live_demo(
             return dataclasses.replace(files, breakage_time=float(breakage_time)), False
     ident = identify_virtual_stage(cfg, folder, seed, progress)
     idle_paths = []
+    plan = None if passes == 1 else scenario_plan(
+        cfg, "reversal", spindle_speed, {"passes": passes, "duration": duration})
     for run in range(1, IDLE_RUNS + 2):
-        scenario = "idle" if run <= IDLE_RUNS else "breakage"
-        trace = simulation.simulate(cfg, scenario, spindle_speed=spindle_speed, run=run,
-                                    seed=run_seed(seed, spindle_speed, run), duration=duration)
+        scenario = "idle" if run <= IDLE_RUNS else "breakage" if plan is None else "cut"
+        trace = simulation.simulate(
+            cfg, scenario, spindle_speed=spindle_speed, run=run,
+            seed=run_seed(seed, spindle_speed, run), duration=None if plan else duration,
+            process=plan)  # fmt: skip
         if scenario == "breakage":
             (event,) = trace.meta.extra["events"]
             files = dataclasses.replace(files, breakage_time=float(event["time"]))
