@@ -1,7 +1,8 @@
 """The live view's targets: latency, update rate, CPU share, zero samples dropped at 1x.
 
 Runs ``cutforce live`` on a replayed simulated 20 kHz cut (the live demo's files, made with
-``--duration`` s of full engagement) at real time (1x), as a user starts it, in a
+``--duration`` s of full engagement; Kalman observer, the tool monitors on, a flute breaking
+half-way) at real time (1x), as a user starts it, in a
 subprocess, with a headless Chromium (the OS package, through Playwright) watching the page:
 
 * sample-to-screen latency: measured by the page for every update it draws (time stamps
@@ -16,8 +17,8 @@ Baselines in the same run: the same command with no browser (pipeline without th
 side), and the batch estimate of the same trace (``estimate_force``), as CPU per second of
 signal. Usage::
 
-    python benchmarks/bench_live.py [--duration 60] [--no-browser-baseline]
-    python benchmarks/bench_live.py --duration 600   # the 10-minute replay
+    python benchmarks/bench_live.py [--duration 60] [--passes 1] [--no-browser-baseline]
+    python benchmarks/bench_live.py --passes 10 --no-browser-baseline  # a 10-minute replay
 """
 
 from __future__ import annotations
@@ -47,9 +48,9 @@ def cpu_seconds(pid: int) -> float:
 def start(files, folder: Path) -> tuple[subprocess.Popen, str, list[str]]:
     cmd = [sys.executable, "-m", "cutforce", "live", "--machine", str(files.machine),
            "--stage", str(files.stage), "--friction", str(files.friction),
-           "--spindle-speed", str(files.spindle_speed), "--flutes", str(files.flutes),
-           "--source", f"replay:{files.cut}", "--port", "0", "--archive", str(folder),
-           "--exit-at-end"]
+           "--method", files.method, "--spindle-speed", str(files.spindle_speed),
+           "--flutes", str(files.flutes), "--source", f"replay:{files.cut}", "--port", "0",
+           "--archive", str(folder), "--events", str(folder / "events.jsonl"), "--exit-at-end"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     lines: list[str] = []
 
@@ -145,7 +146,9 @@ def run_live(files, browser: bool) -> dict:
                           cpu_windows=len(shares))
         code = proc.wait(60)
         run = read_archive(latest_run(Path(d)))
-        result.update(exit=code, archived=run.estimate.num_rows)
+        events = [json.loads(x) for x in (Path(d) / "events.jsonl").read_text().splitlines()]
+        result.update(exit=code, archived=run.estimate.num_rows,
+                      events=[(e["kind"], round(e["time"], 4)) for e in events])
         return result
 
 
@@ -158,7 +161,10 @@ def _q(values: list[float], q: float) -> float | None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--duration", type=float, default=60.0, help="s of cutting replayed")
+    parser.add_argument("--duration", type=float, default=60.0,
+                        help="s of cutting replayed (per pass)")
+    parser.add_argument("--passes", type=int, default=1,
+                        help="passes back and forth (1: one pass in which a flute breaks)")
     parser.add_argument("--folder", type=Path, default=Path("bench-live-files"))
     parser.add_argument("--no-browser-baseline", action="store_true")
     args = parser.parse_args()
@@ -170,11 +176,12 @@ def main() -> None:
     from cutforce.live_demo import prepare_live_demo
     from cutforce.machine import load_machine
 
-    files, _ = prepare_live_demo(args.folder / f"{args.duration:g}s", duration=args.duration)
+    files, _ = prepare_live_demo(args.folder / f"{args.duration:g}s-x{args.passes}",
+                                 duration=args.duration, passes=args.passes)
     trace = load_trace(files.cut)
     machine = load_machine(files.machine)
     stage, fmap = load_stage(files.stage, machine), load_friction(files.friction)
-    settings = EstimatorSettings.for_machine(machine)
+    settings = EstimatorSettings.for_machine(machine, files.method)
     times = []
     for _ in range(3):
         t0 = time.process_time()
@@ -202,6 +209,8 @@ def main() -> None:
     dropped = len(trace) - full["archived"]
     print(f"  samples dropped: {dropped} (archived {full['archived']} of {len(trace)}),"
           f" exit {full['exit']}   target 0")
+    print(f"  monitor events: {full['events']}"
+          + (f" (flute 0 breaks at {files.breakage_time:.4f} s)" if files.passes == 1 else ""))
     print(json.dumps({"batch_cpu": batch, **full}))
 
 
