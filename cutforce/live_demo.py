@@ -163,11 +163,7 @@ def prepare_live_demo(
             files = dataclasses.replace(files, breakage_time=float(event["time"]))
         path = files.cut if scenario != "idle" else folder / "traces" / f"idle-run{run}.parquet"
         path.parent.mkdir(exist_ok=True)
-        # what the machine logs: no true force, no record of the simulated tool event
-        logged = trace.without_truth()
-        extra = {k: v for k, v in logged.meta.extra.items() if k != "events"}
-        save_trace(dataclasses.replace(logged, meta=dataclasses.replace(logged.meta, extra=extra)),
-                   path)  # fmt: skip
+        save_trace(trace.without_truth(), path)  # what the machine logs: no truth
         if scenario == "idle":
             idle_paths.append(path)
     settings = EstimatorSettings.for_machine(ident.machine, method)

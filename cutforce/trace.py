@@ -38,6 +38,8 @@ UNITS: dict[str, str] = {
     "force_measured": "N",
     "force_true": "N",
 }
+TRUTH_EXTRA: frozenset[str] = frozenset({"events", "chatter"})
+"""Keys of ``meta.extra`` that only a simulator knows: its tool events and chatter onset."""
 
 
 @dataclass(frozen=True)
@@ -154,5 +156,12 @@ class Trace:
         )
 
     def without_truth(self) -> Trace:
-        """Return a copy without ``force_true``: what a real machine would have logged."""
-        return dataclasses.replace(self, force_true=None)
+        """Return a copy without the simulator's truth: what a real machine would have logged.
+
+        ``force_true`` goes, and so do the records of simulated tool events and chatter in
+        ``meta.extra`` (:data:`TRUTH_EXTRA`).
+        """
+        extra = {k: v for k, v in self.meta.extra.items() if k not in TRUTH_EXTRA}
+        meta = self.meta if len(extra) == len(self.meta.extra) else dataclasses.replace(
+            self.meta, extra=extra)  # fmt: skip
+        return dataclasses.replace(self, force_true=None, meta=meta)

@@ -197,6 +197,11 @@ def test_every_scenario_runs_and_records_its_truth(paper) -> None:
         kinds = {e["kind"] for e in extra["events"]}
         assert kinds == ({name} if name in ("breakage", "chipping") else set())
         assert ("chatter" in extra) == (name == "chatter")
+        # what the machine logs holds neither the true force nor the simulated events
+        logged = trace.without_truth()
+        assert logged.force_true is None
+        assert not {"events", "chatter"} & set(logged.meta.extra)
+        assert logged.meta.extra["process"] == extra["process"]
 
 
 def test_idle_run_of_a_plan_shares_its_trajectory(paper) -> None:
