@@ -26,8 +26,13 @@ one module per step:
 * :mod:`~cutforce.estimation.jobs`: one input, one output file per batch task
   (:func:`run_estimate`, for :mod:`cutforce.batch`; in memory with its trace:
   :func:`estimate_file`).
+* :mod:`~cutforce.estimation.calibration`: the observer's model chosen among the
+  identification's equivalent ones by its output on the force-free sweep
+  (:func:`~cutforce.estimation.calibration.calibrate_observer`), and the Kalman observer's
+  fall-back to MEDOB (:func:`~cutforce.estimation.calibration.choose_observer`); imported
+  from its module (it loads the identification's model selection).
 
-Every public name is importable from here.
+Every other public name is importable from here.
 """
 
 from cutforce.estimation.compare import CROP_MARGIN, CutComparison, EstimateRun, compare_cut

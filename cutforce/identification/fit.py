@@ -64,6 +64,11 @@ _TIME_SCALE = 1e-3
 _ZETA_SCALE = 0.01
 _STEP3 = ("motor_damping", "table_damping", "lag_time_constant",
               "motor_dead_time", "table_dead_time")
+#: Range and start of ζ of a second-order extra current lag.
+_LAG_DAMPING_RANGE = (0.3, 3.0)
+_LAG_DAMPING_START = 0.8
+#: Range of a fitted current-loop time constant around the catalog's (factor).
+_CURRENT_LOOP_RANGE = 3.0
 
 
 def _weights(coherence: np.ndarray, frequency: np.ndarray, weighting: str) -> np.ndarray:
@@ -124,6 +129,16 @@ def _problem(frf: FRF, machine: Machine, spec: ModelSpec, p0: np.ndarray,
     upper[spec.index("lag_time_constant")] = MAX_LAG_TIME_CONSTANT / _TIME_SCALE
     upper[spec.index("motor_dead_time")] = MAX_DEAD_TIME / _TIME_SCALE
     upper[spec.index("table_dead_time")] = MAX_DEAD_TIME / _TIME_SCALE
+    if spec.lag_order == 2:  # ζ of a second-order extra lag, on its own scale
+        lower[spec.index("lag_damping")] = _LAG_DAMPING_RANGE[0]
+        upper[spec.index("lag_damping")] = _LAG_DAMPING_RANGE[1]
+    if spec.free_current_loop:  # 1/ω_cc within a factor of the catalog's design
+        i = spec.index("current_loop_time_constant")
+        scale[i] = _TIME_SCALE
+        design = 1.0 / machine.omega_cc if math.isfinite(machine.omega_cc) else 0.0
+        lower[i] = design / _CURRENT_LOOP_RANGE / _TIME_SCALE
+        upper[i] = (design * _CURRENT_LOOP_RANGE if design > 0 else MAX_LAG_TIME_CONSTANT) / (
+            _TIME_SCALE)
     return FitProblem(
         spec, f, frf.table[band], frf.motor[band],
         _weights(frf.table_coherence[band], f, weighting),
@@ -157,6 +172,11 @@ def _mechanics_start(spec: ModelSpec, features: Features, machine: Machine) -> n
         inertias, stiffnesses = chain_from_frequencies(res, anti, lead, share * total)
         p[0], p[1:n] = inertias[0] / r2, inertias[1:]
         p[n : 2 * n - 1] = stiffnesses
+    if spec.lag_order == 2:
+        p[spec.index("lag_damping")] = _LAG_DAMPING_START
+    if spec.free_current_loop:
+        p[spec.index("current_loop_time_constant")] = (
+            1.0 / machine.omega_cc if math.isfinite(machine.omega_cc) else 0.0)
     start = spec.n_mechanics
     k0 = features.n_modelled
     for k, f_t in enumerate(features.extra_table_zeros()):
@@ -192,6 +212,7 @@ def fit_frf(
     n_masses: int | None = None,
     table_index: int = 1,
     frequency_weighting: str = "log",
+    lag_order: int = 1,
 ) -> FitResult:
     """Fit the dual-inertia (or N-mass chain) model with lags to measured FRFs.
 
@@ -211,6 +232,8 @@ def fit_frf(
         Chain element the linear encoder reads (default 1, the element after the motor).
     frequency_weighting : {"uniform", "log"}
         Weight per Welch bin or per log-frequency (module docstring).
+    lag_order : {1, 2}
+        Order of the extra current lag (:mod:`.model`).
 
     Returns
     -------
@@ -240,9 +263,53 @@ def fit_frf(
 
     features = find_features(frf, machine.omega_cc, n_pairs=n_masses - 1)
     if model == "dual":
-        spec = dual_spec(features.n_extra)
+        spec = dual_spec(features.n_extra, lag_order)
     else:
-        spec = chain_spec(n_masses, table_index, features.n_extra)
+        spec = chain_spec(n_masses, table_index, features.n_extra, lag_order)
+    problem, p = start_fit(frf, machine, spec, features, frequency_weighting)
+    # step 4: everything
+    p, res = problem.solve(p, np.ones(spec.size, dtype=bool))
+    return build_result(problem, p, res, features, frf, machine)
+
+
+def _lag_grid(problem: FitProblem, p: np.ndarray) -> np.ndarray:
+    """Return the best start of (T_a, T_b) on a grid of 100 µs steps up to 2 ms.
+
+    A phase-slope start fails when the band away from the modes is two short stretches far
+    apart (a stage with modes across most of the band); the grid finds the right basin. The
+    motor and table residuals depend on one dead time each, so each is searched alone.
+    """
+    spec = problem.spec
+    grid = np.arange(0.0, 2.0e-3 + 1e-9, 100e-6)
+    q = p.copy()
+    ia, ib = spec.index("motor_dead_time"), spec.index("table_dead_time")
+    q[ia] = q[ib] = 0.0
+    mt, mm = spec.measured_response(q, problem.frequency, problem.sample_period,
+                                    problem.omega_cc)
+    shift = np.exp(-2j * math.pi * grid[:, None] * problem.frequency[None, :])
+    for index, model, measured, weight in ((ia, mm, problem.motor, problem.w_motor),
+                                           (ib, mt, problem.table, problem.w_table)):
+        e = np.log(model[None, :] * shift / measured[None, :])  # as the residual forms it
+        cost = np.sum(weight[None, :] ** 2 * (e.real**2 + e.imag**2), axis=1)
+        q[index] = grid[int(np.argmin(cost))]
+    return q
+
+
+def start_fit(
+    frf: FRF,
+    machine: Machine,
+    spec: ModelSpec,
+    features: Features,
+    frequency_weighting: str = "log",
+    max_nfev: int | None = None,
+    lag_grid: bool = False,
+) -> tuple[FitProblem, np.ndarray]:
+    """Run steps 1–3 of the fit (module docstring): return the problem and the start vector.
+
+    ``max_nfev`` caps the evaluations of step 3 (default: see :meth:`FitProblem.solve`);
+    ``lag_grid`` also tries a grid of dead times before step 3 and starts from whichever of
+    it and the phase-slope start fits better.
+    """
     p0 = _mechanics_start(spec, features, machine)
     problem = _problem(frf, machine, spec, p0, frequency_weighting)
     # step 2: damping ratio on the magnitude (independent of the dead times)
@@ -252,13 +319,20 @@ def fit_frf(
         costs.append(float(r @ r))
     p = _with_zeta(spec, p0, _ZETA_GRID[int(np.argmin(costs))])
     # step 3: lags and ground dampers with the mechanics held
-    p = _lag_start(problem, p, features)
+    slope = _lag_start(problem, p, features)
+    p = slope
+    if lag_grid:
+        gridded = _lag_grid(problem, slope)
+        r_slope, r_grid = problem.residual(slope), problem.residual(gridded)
+        p = gridded if r_grid @ r_grid < r_slope @ r_slope else slope
     lag_free = np.zeros(spec.size, dtype=bool)
     lag_free[[spec.index(name) for name in _STEP3]] = True
-    p, _ = problem.solve(p, lag_free)
-    # step 4: everything
-    p, res = problem.solve(p, np.ones(spec.size, dtype=bool))
-    return build_result(problem, p, res, features, frf, machine)
+    if spec.lag_order == 2:
+        lag_free[spec.index("lag_damping")] = True
+    if spec.free_current_loop:
+        lag_free[spec.index("current_loop_time_constant")] = True
+    p, _ = problem.solve(p, lag_free, max_nfev)
+    return problem, p
 
 
 def identify(

@@ -60,9 +60,12 @@ class FitProblem:
         return self.weights() * np.concatenate([et.real, et.imag, em.real, em.imag])
 
     def solve(
-        self, p0: np.ndarray, free: np.ndarray
+        self, p0: np.ndarray, free: np.ndarray, max_nfev: int | None = None
     ) -> tuple[np.ndarray, scipy.optimize.OptimizeResult]:
-        """Least squares over the ``free`` parameters from ``p0``; returns (p, result)."""
+        """Least squares over the ``free`` parameters from ``p0``; returns (p, result).
+
+        ``max_nfev`` caps the model evaluations (default 100 per free parameter and one).
+        """
         x_all = self.to_internal(p0)
         lo, hi = self.lower[free], self.upper[free]
         x0 = np.clip(x_all[free], lo, hi)
@@ -74,7 +77,8 @@ class FitProblem:
 
         res = scipy.optimize.least_squares(
             fun, x0, bounds=(lo, hi), method="trf", x_scale=1.0,
-            ftol=1e-12, xtol=1e-12, gtol=1e-12, max_nfev=100 * (1 + int(free.sum())),
+            ftol=1e-12, xtol=1e-12, gtol=1e-12,
+            max_nfev=100 * (1 + int(free.sum())) if max_nfev is None else max_nfev,
         )
         x = x_all.copy()
         # TRF keeps iterates strictly inside the bounds; a parameter the solver reports on

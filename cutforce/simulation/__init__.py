@@ -1,13 +1,9 @@
 """The virtual full-closed ball-screw stage: presets, friction, milling force and the simulator."""
 
-from cutforce.simulation.config import (
-    StageConfig,
-    catalog_machine,
-    load_preset,
-    nominal_stage,
-    preset_names,
-)
-from cutforce.simulation.simulator import SCENARIOS, feed_rate, plant_state_space, simulate
+from cutforce.simulation.config import StageConfig, catalog_machine, nominal_stage
+from cutforce.simulation.loader import load_preset, preset_names
+from cutforce.simulation.plant import plant_state_space
+from cutforce.simulation.simulator import SCENARIOS, feed_rate, simulate
 
 __all__ = [
     "SCENARIOS",

@@ -9,18 +9,13 @@ know from data sheets and commissioning (see :func:`nominal_stage`).
 from __future__ import annotations
 
 import math
-import tomllib
-from importlib import resources
-from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from cutforce.machine import Machine, machine_from_dict
 from cutforce.models.chain import Element, MultiMassChain, Spring
 from cutforce.stage import StageParameters
-
-PRESET_PACKAGE = "cutforce.simulation.presets"
 
 
 class _Strict(BaseModel):
@@ -71,6 +66,10 @@ class DriveConfig(_Strict):
     omega_cc: float = Field(gt=0, description="true current-loop bandwidth [rad/s]; inf: none")
     omega_extra: float = Field(gt=0, description="hidden extra current lag [rad/s]; inf: none")
     current_noise_std: float = Field(default=0.0, ge=0, description="torque ripple as current [A]")
+    extra_order: Literal[1, 2] = Field(
+        default=1, description="order of the extra lag: ω/(s+ω) or ω²/(s²+2ζωs+ω²)"
+    )
+    extra_damping: float = Field(default=1.0, gt=0, description="ζ of a second-order extra lag")
 
 
 class EncoderConfig(_Strict):
@@ -99,7 +98,11 @@ class TimingConfig(_Strict):
 
 
 class ControllerConfig(_Strict):
-    """Full-closed position P – velocity PI controller with a DOB and a band-stop filter."""
+    """Full-closed position P – velocity PI controller with a DOB, band-stop and notch filters.
+
+    The filters act on the current command; both are switched off during a sweep unless
+    ``[sweep] bsf`` is true.
+    """
 
     position_gain: float = Field(ge=0, description="[1/s] on the linear encoder")
     velocity_gain: float = Field(gt=0, description="[A per rad/s] on the motor encoder")
@@ -109,6 +112,9 @@ class ControllerConfig(_Strict):
     bsf_low: float = Field(default=0.0, ge=0, description="band-stop lower edge [Hz]; 0: none")
     bsf_high: float = Field(default=0.0, ge=0, description="band-stop upper edge [Hz]")
     bsf_order: int = Field(default=2, ge=1)
+    notch_frequency: float = Field(default=0.0, ge=0, description="notch centre [Hz]; 0: none")
+    notch_quality: float = Field(default=2.0, gt=0, description="notch Q (centre / -3 dB width)")
+    notch_depth: float = Field(default=0.0, ge=0, lt=1, description="gain at the centre; 0: zero")
 
 
 class FrictionConfig(_Strict):
@@ -176,6 +182,9 @@ class SweepConfig(_Strict):
     duration: float = Field(gt=0, description="[s]")
     velocity_amplitude: float = Field(gt=0, description="[m/s] at the table")
     bsf: bool = Field(default=False, description="band-stop filter active during the sweep")
+    gain_scale: float = Field(
+        default=1.0, gt=0, le=1, description="velocity PI and DOB bandwidth scale in the sweep"
+    )
 
 
 class DynamometerConfig(_Strict):
@@ -218,46 +227,6 @@ class StageConfig(_Strict):
     sweep: SweepConfig
     dynamometer: DynamometerConfig = DynamometerConfig()
     nominal: NominalConfig
-
-
-def preset_names() -> list[str]:
-    """Return the names of the presets shipped with cutforce."""
-    files = resources.files(PRESET_PACKAGE)
-    return sorted(p.name[:-5] for p in files.iterdir() if p.name.endswith(".toml"))
-
-
-def load_preset(name_or_path: str | Path) -> StageConfig:
-    """Load a preset by name (``"ideal"``, ``"paper2016"``) or from a TOML file.
-
-    Raises
-    ------
-    ValueError
-        Unknown name, unreadable TOML, or a value that fails validation (the message names
-        the file and the offending key).
-    """
-    path = Path(name_or_path)
-    if path.suffix == ".toml" or path.exists():
-        label = str(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as exc:
-            raise ValueError(f"{label}: cannot read preset ({exc.strerror})") from exc
-    else:
-        name = str(name_or_path)
-        if name not in preset_names():
-            raise ValueError(f"unknown preset {name!r} (available: {', '.join(preset_names())})")
-        label = f"preset {name}"
-        text = resources.files(PRESET_PACKAGE).joinpath(f"{name}.toml").read_text("utf-8")
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{label}: invalid TOML: {exc}") from exc
-    try:
-        return StageConfig.model_validate(data)
-    except ValidationError as exc:
-        first = exc.errors()[0]
-        where = ".".join(str(p) for p in first["loc"])
-        raise ValueError(f"{label}: {where}: {first['msg']}") from exc
 
 
 def nominal_stage(config: StageConfig) -> StageParameters:

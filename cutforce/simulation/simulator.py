@@ -13,7 +13,6 @@ the ``cut`` and ``idle`` scenarios without a plan are unchanged.
 
 from __future__ import annotations
 
-import functools
 import json
 import math
 from collections.abc import Callable, Mapping
@@ -23,80 +22,20 @@ from typing import Any, Literal
 import numpy as np
 import scipy.signal
 
-from cutforce.models.statespace import StateSpace
 from cutforce.simulation import engine
-from cutforce.simulation.config import DriveConfig, PlantConfig, StageConfig, load_preset
+from cutforce.simulation.config import StageConfig
+from cutforce.simulation.loader import load_preset
 from cutforce.simulation.milling import MillingConditions, tabulate
+from cutforce.simulation.plant import discrete_plant
 from cutforce.simulation.process import ProcessPlan
 from cutforce.simulation.process_run import prepare_process_run, process_truth
 from cutforce.simulation.scenarios import PROCESS_SCENARIOS, scenario_plan
+from cutforce.simulation.servo import current_filter_sos, sweep_controller
 from cutforce.trace import Trace, TraceMeta
 
 Scenario = Literal["sweep", "idle", "cut", "sine-load"]
 SCENARIOS: tuple[str, ...] = ("sweep", "idle", "cut", "sine-load")
 _CHUNK_STEPS = 200_000
-
-
-def plant_state_space(config: StageConfig | _PlantOnly) -> StateSpace:
-    """Continuous plant with the current loop: inputs ``[i_cmd, f_0 .. f_{N-1}]``.
-
-    The state is the chain state followed by the states of the current-loop lags
-    ω_cc/(s+ω_cc) and ω_extra/(s+ω_extra) that are finite; the motor torque is K_t times the
-    lagged current. Outputs are ``[θ_m, x_t]``.
-    """
-    chain = config.plant.chain()
-    mech = chain.state_space_all_inputs()
-    n_mech, n_el = mech.B.shape
-    lags = [w for w in (config.drive.omega_cc, config.drive.omega_extra) if math.isfinite(w)]
-    n = n_mech + len(lags)
-    a = np.zeros((n, n))
-    b = np.zeros((n, n_el + 1))
-    a[:n_mech, :n_mech] = mech.A
-    b[:n_mech, 1:] = mech.B
-    kt = config.drive.torque_constant
-    if lags:
-        for i, w in enumerate(lags):
-            row = n_mech + i
-            a[row, row] = -w
-            if i == 0:
-                b[row, 0] = w
-            else:
-                a[row, row - 1] = w
-        a[:n_mech, n - 1] = kt * mech.B[:, 0]
-    else:
-        b[:n_mech, 0] = kt * mech.B[:, 0]
-    c = np.zeros((2, n))
-    c[:, :n_mech] = mech.C
-    return StateSpace(a, b, c, np.zeros((2, n_el + 1)))
-
-
-@functools.lru_cache(maxsize=32)
-def _discrete_plant(plant_key: str, drive_key: str, plant_step: float) -> tuple:
-    """Exact ZOH plant matrices, cached: a series of runs reuses one discretization.
-
-    The keys are ``json.dumps`` of the model dumps (which, unlike pydantic's JSON, keeps
-    ``inf`` for an ideal current loop).
-    """
-    cfg = _PlantOnly(
-        plant=PlantConfig.model_validate(json.loads(plant_key)),
-        drive=DriveConfig.model_validate(json.loads(drive_key)),
-    )
-    disc = plant_state_space(cfg).discretize(plant_step)
-    return disc.A, disc.B
-
-
-@functools.lru_cache(maxsize=8)
-def _band_stop(order: int, low: float, high: float, fs: float) -> np.ndarray:
-    """Butterworth band-stop of the current command as SOS (cached; read-only)."""
-    sos = scipy.signal.butter(order, [low, high], "bandstop", output="sos", fs=fs)
-    sos.setflags(write=False)
-    return sos
-
-
-@dataclass(frozen=True)
-class _PlantOnly:
-    plant: PlantConfig
-    drive: DriveConfig
 
 
 @dataclass(frozen=True)
@@ -341,7 +280,7 @@ def simulate(
     rng = np.random.default_rng(np.random.SeedSequence([seed, run]))
 
     cutting = scenario == "cut" or scenario in PROCESS_SCENARIOS
-    bsf_on = cfg.controller.bsf_low > 0 and not (scenario == "sweep" and not cfg.sweep.bsf)
+    filters_on = not (scenario == "sweep" and not cfg.sweep.bsf)
     extra: dict = {}
     if plan is not None:
         ref = None  # from the plan, below
@@ -379,7 +318,7 @@ def simulate(
         ref = _Reference(traj.position, traj.velocity, True, traj.duration, {})
     extra.update(ref.extra)
 
-    ad, bd = _discrete_plant(
+    ad, bd = discrete_plant(
         json.dumps(cfg.plant.model_dump()), json.dumps(cfg.drive.model_dump()), h
     )
     chain = cfg.plant.chain()
@@ -397,7 +336,7 @@ def simulate(
         table0 = enc.linear_resolution * math.floor(table0 / enc.linear_resolution)
     ring_m = np.full(round(enc.motor_dead_time / h) + 1, theta0)
     ring_t = np.full(round(enc.table_dead_time / h) + 1, table0)
-    ctrl = cfg.controller
+    ctrl = sweep_controller(cfg) if scenario == "sweep" else cfg.controller
     tc = timing.control_period
     gains = np.array(
         [
@@ -410,10 +349,7 @@ def simulate(
             cfg.drive.current_limit,
         ]
     )
-    if bsf_on:
-        sos = _band_stop(ctrl.bsf_order, ctrl.bsf_low, ctrl.bsf_high, 1.0 / tc)
-    else:
-        sos = np.array([[1.0, 0.0, 0.0, 1.0, 0.0, 0.0]])
+    sos = current_filter_sos(ctrl, tc, active=filters_on)
     sos_z = np.zeros((sos.shape[0], 2))
 
     if prun is not None:
