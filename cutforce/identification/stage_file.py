@@ -47,7 +47,6 @@ disagree with a given machine file.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import tomllib
@@ -63,6 +62,7 @@ if TYPE_CHECKING:
     from cutforce.identification.select import Identification
     from cutforce.identification.verdict import Verdict
 from cutforce.io.atomic import atomic_write_text
+from cutforce.io.toml_text import toml_value
 from cutforce.machine import CATALOG_TOLERANCE, Machine
 from cutforce.models.chain import Element, MultiMassChain, Spring
 from cutforce.stage import StageParameters
@@ -203,31 +203,13 @@ class StageFile:
 # writing
 
 
-def _toml_value(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        if math.isnan(value):
-            return "nan"
-        if math.isinf(value):
-            return "inf" if value > 0 else "-inf"
-        return repr(value)
-    if isinstance(value, str):
-        return json.dumps(value)  # a JSON string is a valid TOML basic string
-    if isinstance(value, list | tuple):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    raise TypeError(f"cannot write {type(value).__name__} to TOML")
-
-
 def _table(name: str, values: dict[str, Any], comment: str = "") -> list[str]:
     lines = ["", f"[{name}]" + (f"  # {comment}" if comment else "")]
     for key, value in values.items():
         if value is None or isinstance(value, dict):
             continue
         unit = _UNIT_COMMENTS.get(key) or unit_of(key)
-        text = f"{key} = {_toml_value(value)}"
+        text = f"{key} = {toml_value(value)}"
         lines.append(f"{text:<40s} # {unit}" if unit else text)
     return lines
 
@@ -263,9 +245,9 @@ def _document(result: FitResult, source: str, extra: dict[str, Any],
     lines = [
         "# cutforce stage file, written by cutforce identify. [catalog] repeats the machine",
         "# file; [stage] and [lag] are what the observers load (SI units).",
-        f"format = {_toml_value(FORMAT)}",
+        f"format = {toml_value(FORMAT)}",
         f"version = {VERSION}",
-        f"source = {_toml_value(stage.source)}",
+        f"source = {toml_value(stage.source)}",
     ]
     lines += _table("catalog", result.machine.catalog(), "from the machine file")
     lines += _table("stage", {k: values[k] for k in _STAGE_KEYS})
