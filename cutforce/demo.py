@@ -252,6 +252,8 @@ class DemoResult:
         What the estimators used (read from the stage file).
     files : tuple of Path
         Every file written.
+    flutes : int
+        Flutes of the simulated tool (a process parameter, as the machinist knows it).
     timings : dict of str to float
         Wall time per step [s] (``identification``, ``cutting tests``, ``report``,
         ``total``).
@@ -265,6 +267,7 @@ class DemoResult:
     fit: FitResult
     stage: StageParameters
     files: tuple[Path, ...]
+    flutes: int
     timings: dict[str, float] = field(default_factory=dict)
     methods: tuple[str, ...] = ()
 
@@ -475,7 +478,8 @@ def run_demo(
          f" report.html; {size / 1e6:.0f} MB in all")
     timings = {"identification": t_ident - t_start, "cutting tests": t_cuts - t_ident,
                "report": t_end - t_cuts, "total": t_end - t_start}
-    return DemoResult(out_dir, report, result, fit, stage, tuple(files), timings, methods)
+    return DemoResult(out_dir, report, result, fit, stage, tuple(files), cfg.cutting.flutes,
+                      timings, methods)
 
 
 def _write_json(path: Path, result: SpindleSweepResult) -> Path:
@@ -543,7 +547,7 @@ def _notes(result: SpindleSweepResult, quick: bool) -> list[str]:
     return notes
 
 
-def next_commands(out_dir: Path, speed: float) -> list[str]:
+def next_commands(out_dir: Path, speed: float, flutes: int) -> list[str]:
     """Return the commands that rerun each step on the demo's files, then on your machine.
 
     Parameters
@@ -552,6 +556,8 @@ def next_commands(out_dir: Path, speed: float) -> list[str]:
         The demo folder.
     speed : float
         The spindle speed [min⁻¹] whose files the examples use.
+    flutes : int
+        Flutes of the demo's tool (the monitors need them).
 
     Returns
     -------
@@ -573,6 +579,11 @@ def next_commands(out_dir: Path, speed: float) -> list[str]:
         f" {d}/traces/cut-{tag}.parquet -o {d}/report-{tag}.html",
         f"  cutforce report {m} {s} --friction {d}/friction {d}/traces/cut-*.parquet"
         f" -o {d}/report-all.html   # every speed: the table above again",
+        f"  cutforce monitor {d}/traces/cut-{tag}.parquet {m} {s} --friction"
+        f" {shlex.quote(str(_friction_file(out_dir, speed, 'kalman', True)))}"
+        f" --spindle-speed {speed:g} --flutes {flutes} -o {d}/events-{tag}.jsonl"
+        "   # tool monitors",
+        "  cutforce live --demo   # the live page on a replayed cut in which a flute breaks",
         "",
         "On your own machine: write machine.toml with your drive's catalog values and"
         " the columns of your CNC's export ([signals]), then:",
@@ -584,4 +595,6 @@ def next_commands(out_dir: Path, speed: float) -> list[str]:
         " --friction friction.parquet -o force.csv",
         "  cutforce report --machine machine.toml --stage stage.toml --sweep SWEEP.csv"
         " --friction friction.parquet CUT.csv -o report.html",
+        "  cutforce monitor CUT.csv --machine machine.toml --stage stage.toml"
+        " --friction friction.parquet --spindle-speed RPM --flutes Z -o events.jsonl",
     ]

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import re
+import shlex
 from pathlib import Path
 
 import pytest
@@ -135,3 +136,18 @@ def test_printed_report_command_reproduces_the_demo_errors(run, tmp_path):
     for r in records:
         if r["spindle_speed"] == 10000.0 and r["method"] == "medob":
             assert f"{r['error_std']:.2f}" in result.stdout
+
+
+def test_the_printed_monitor_command_runs_on_the_demo_files(run):
+    """The demo's printed hint for the tool monitors works as printed (Kalman map, that speed)."""
+    out, result = run
+    (line,) = [x for x in result.output.splitlines() if x.strip().startswith("cutforce monitor")
+               and str(out) in x]
+    args = shlex.split(line.split("#")[0])[1:]
+    invoked = CliRunner().invoke(cli.main, args)
+    assert invoked.exit_code == 0, invoked.output
+    speed = demo.QUICK_SPEEDS[-1]
+    assert f"--spindle-speed {speed:g} --flutes {load_preset('paper2016').cutting.flutes}" in line
+    events = out / f"events-{round(speed):05d}.jsonl"
+    kinds = {json.loads(x)["kind"] for x in events.read_text().splitlines()}
+    assert kinds <= {"breakage", "chipping", "chatter", "overload"}

@@ -61,7 +61,8 @@ def demo_command(
             command=command_line(ctx),
             log=show,
         )
-    for line in demo.next_commands(out_dir, result.sweep_result.spindle_speeds[-1]):
+    speed = result.sweep_result.spindle_speeds[-1]
+    for line in demo.next_commands(out_dir, speed, result.flutes):
         if line.endswith(":"):  # a heading
             console.print(line, style="bold", markup=False, highlight=False, soft_wrap=True)
         else:
