@@ -171,3 +171,70 @@ def test_a_bad_column_exits_1_with_one_line_and_writes_nothing(files):
     assert "column 'force', row 3" in lines[-1]
     assert not out.exists()
     assert not report.exists()
+
+
+@pytest.fixture(scope="module")
+def taught(files: SimpleNamespace) -> SimpleNamespace:
+    """good1 and good2 taught and monitored once, the reference saved (--save-reference)."""
+    ref = files.root / "reference.json"
+    result, out = monitor(files, files.root / "good3.parquet", files.root / "broken.parquet",
+                          extra=("--reference", files.root / "good1.parquet", "--reference",
+                                 files.root / "good2.parquet", "--save-reference", ref))
+    assert result.exit_code == 0, result.output + result.stderr
+    kept = files.root / "events-taught.jsonl"
+    out.replace(kept)
+    return SimpleNamespace(reference=ref, events=kept, output=result.output)
+
+
+def test_a_saved_reference_gives_the_events_of_its_traces(files, taught):
+    assert "reference (2 good parts) saved to" in taught.output
+    result, out = monitor(files, files.root / "good3.parquet", files.root / "broken.parquet",
+                          extra=("--reference-file", taught.reference))
+    assert result.exit_code == 0, result.output + result.stderr
+    parts = [line for line in taught.events.read_text().splitlines()
+             if json.loads(line)["data"]["role"] == "part"]  # fmt: skip
+    assert any(json.loads(line)["kind"] == "breakage" for line in parts)
+    assert out.read_text().splitlines() == parts
+    # teach only (no TRACE, no -o): the same reference
+    again = files.root / "reference-again.json"
+    result = invoke("monitor", "--reference", files.root / "good1.parquet", "--reference",
+                    files.root / "good2.parquet", "--save-reference", again, "--machine",
+                    files.machine, "--stage", files.stage, "--friction", files.friction,
+                    "--spindle-speed", SPEED, "--flutes", 2)
+    assert result.exit_code == 0, result.output + result.stderr
+    assert again.read_text() == taught.reference.read_text()
+
+
+@pytest.mark.parametrize(("part", "speed", "reason"), [
+    ("good3", 7300.0, "spindle speed 7300 min^-1, the reference's 7000 min^-1"),
+    ("short", SPEED, "its path is"),
+])  # fmt: skip
+def test_a_reference_file_of_another_program_is_refused(files, taught, part, speed, reason):
+    result, out = monitor(files, files.root / f"{part}.parquet", speed=speed,
+                          extra=("--reference-file", taught.reference))
+    assert result.exit_code == 1, result.output
+    line = result.stderr.strip().splitlines()[-1]
+    assert line.startswith("error: ")
+    assert "reference.json" in line
+    assert "another program" in line
+    assert reason in line
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(("text", "reason"), [
+    (None, "not JSON"),  # truncated
+    ('{"format": "something/else"}', "not a cutforce teach-in reference"),
+    ('{"format": "cutforce.teach-in/1", "parts": 2}', "damaged teach-in reference"),
+])  # fmt: skip
+def test_a_damaged_or_foreign_reference_file_is_refused(files, taught, text, reason):
+    bad = files.root / "bad-reference.json"
+    bad.write_text(taught.reference.read_text()[:200] if text is None else text)
+    result, out = monitor(files, files.root / "good3.parquet",
+                          extra=("--reference-file", bad))
+    assert result.exit_code == 1, result.output
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1
+    assert lines[0].startswith("error: ")
+    assert "bad-reference.json" in lines[0]
+    assert reason in lines[0]
+    assert not out.exists()

@@ -3,8 +3,10 @@
 Usage::
 
     cutforce monitor TRACE... --machine M --stage S [--friction F] [--method kalman|medob]
-        --spindle-speed RPM --flutes Z [--force-limit N] [--reference GOOD_TRACE...]
+        --spindle-speed RPM --flutes Z [--force-limit N]
+        [--reference GOOD_TRACE... [--save-reference REF.json] | --reference-file REF.json]
         [--resample hold|linear] -o events.jsonl [--report report.html]
+    cutforce monitor --reference GOOD_TRACE... --save-reference REF.json ...  (teach only)
 
 Each input is estimated as ``cutforce estimate`` does it, or read as an estimate file
 (:mod:`cutforce.monitoring.inputs`: how its table position is found), then monitored
@@ -12,6 +14,11 @@ Each input is estimated as ``cutforce estimate`` does it, or read as an estimate
 monitored first without a reference (first-part mode: breakage, chipping, chatter,
 overload) and taught (:class:`~cutforce.monitoring.TeachIn`); the TRACEs are then monitored
 against them as well (envelopes, air cut, wear trend over the TRACEs in the order given).
+``--save-reference`` writes what was taught (:meth:`~cutforce.monitoring.TeachIn.save`,
+atomically, after every input was monitored); ``--reference-file`` monitors the TRACEs
+against such a file instead of good traces: it is checked as taught references are (another
+spindle speed, flute count or path is refused with the reason), and a damaged or foreign
+file is refused with one line naming it.
 
 The events file has one JSON object per line, for references and parts alike:
 ``time`` [s, on the input's clock: when it happened in the cut], ``kind``, ``severity``,
@@ -104,7 +111,7 @@ def _tagged(events: Sequence[MonitorEvent], name: str, role: str) -> list[Monito
 
 
 @click.command("monitor")
-@click.argument("traces", nargs=-1, required=True, type=click.Path(path_type=Path))
+@click.argument("traces", nargs=-1, type=click.Path(path_type=Path))
 @machine_option()
 @stage_option()
 @click.option("--friction", "friction_path", type=click.Path(dir_okay=False, path_type=Path),
@@ -124,9 +131,18 @@ def _tagged(events: Sequence[MonitorEvent], name: str, role: str) -> list[Monito
               help="A good part of the same program (repeat for several): taught, and the"
               " TRACEs monitored against it (envelopes, air cut, wear). One of another path"
               " or program is refused.")
+@click.option("--save-reference", "save_reference",
+              type=click.Path(dir_okay=False, path_type=Path), metavar="REF.json",
+              help="Write what the --reference traces taught to this file (JSON), to monitor"
+              " later parts with --reference-file. Without TRACEs: teach only.")
+@click.option("--reference-file", "reference_file",
+              type=click.Path(dir_okay=False, path_type=Path), metavar="REF.json",
+              help="A reference written by --save-reference: the TRACEs are monitored against"
+              " it instead of good traces (same checks: another spindle speed, flute count or"
+              " path is refused).")
 @resample_option()
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path),
-              help="Events file to write (JSON lines).")
+@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path),
+              help="Events file to write (JSON lines); needed unless only teaching.")
 @click.option("--report", "report_path", type=click.Path(dir_okay=False, path_type=Path),
               help="Also write a self-contained HTML report: the force with the events"
               " marked, the envelope when a reference is given.")
@@ -142,8 +158,10 @@ def monitor_command(
     flutes: int,
     force_limit: float | None,
     references: tuple[Path, ...],
+    save_reference: Path | None,
+    reference_file: Path | None,
     resample: str | None,
-    output: Path,
+    output: Path | None,
     report_path: Path | None,
 ) -> None:
     """Monitor each TRACE for breakage, chipping, chatter, overload, air cut and wear.
@@ -151,11 +169,13 @@ def monitor_command(
     TRACE is a logged trace (estimated as cutforce estimate does it) or an estimate file
     written by cutforce estimate. Events go to -o as JSON lines (time, kind, severity,
     value, threshold, detail, detected_at, data). Exit 0 when every input was monitored,
-    alarms or not; 1 on bad input, and then nothing is written.
+    alarms or not; 1 on bad input, and then nothing is written. --reference GOOD traces are
+    taught first; --save-reference keeps what they taught, --reference-file uses it later.
     """
     from cutforce.monitoring import (
         DEFAULT_CONFIG,
         ProcessInfo,
+        TeachIn,
         WearTrend,
         monitor_estimate,
         read_monitor_input,
@@ -163,12 +183,21 @@ def monitor_command(
     )
 
     console, err = Console(), stderr()
+    if reference_file is not None and references:
+        raise click.UsageError("--reference-file replaces --reference: give one of them")
+    if save_reference is not None and not references:
+        raise click.UsageError("--save-reference needs --reference GOOD_TRACE (what to teach)")
+    if not traces and save_reference is None:
+        raise click.UsageError("missing TRACE (or teach only: --reference ... --save-reference)")
+    if traces and output is None:
+        raise click.UsageError("missing -o/--output (the events file)")
     inputs = [(p, "reference") for p in references] + [(p, "part") for p in traces]
-    for path in (output, report_path):
+    written = (output, report_path, save_reference)
+    for path in written:
         if path is not None and path.resolve() in {p.resolve() for p, _ in inputs}:
             raise click.BadParameter(f"{path}: it is one of the inputs")
     with fail_on_error():
-        for path in (output, report_path):
+        for path in written:
             if path is not None and not path.absolute().parent.is_dir():
                 raise FileNotFoundError(f"{path}: directory {str(path.parent)!r} does not exist")
         files = load_estimator(machine_path, stage_path, friction_path, method, err)
@@ -177,6 +206,15 @@ def monitor_command(
         kept = []  # (input, MonitorFile) for the report
         reference: TeachIn | None = None
         wear: WearTrend | None = None
+        refs = ", ".join(map(str, references))
+        if reference_file is not None:  # taught before: the same checks as fresh references
+            reference = TeachIn.load(reference_file, DEFAULT_CONFIG)
+            refs = str(reference_file)
+            try:
+                reference.check(process)
+            except ValueError as exc:
+                raise ValueError(f"{reference_file}: {exc}") from None
+            wear = WearTrend(reference, DEFAULT_CONFIG)
         with TraceProgress(err, "monitoring") as progress:
             for k, (path, role) in enumerate(inputs):
                 if role == "part" and references and reference is None:
@@ -195,7 +233,6 @@ def monitor_command(
                                               reference=use, wear=wear if use else None,
                                               delay=read.delay)  # fmt: skip
                 except ValueError as exc:
-                    refs = ", ".join(map(str, references))
                     raise ValueError(f"{path}: {exc} (reference {refs})") from None
                 notes += [f"{path}: {w}" for w in result.warnings]
                 if role == "reference":
@@ -214,7 +251,10 @@ def monitor_command(
         for d in done:
             for message in d.warnings:
                 warn(err, message)
-        write_events(output, events)
+        if save_reference is not None and reference is not None:
+            reference.save(save_reference)
+        if output is not None:
+            write_events(output, events)
         if report_path is not None:
             from cutforce.reporting.monitor_report import (  # only with --report
                 MonitoredFile,
@@ -227,8 +267,13 @@ def monitor_command(
     console.print(monitor_table(done))
     summary = Counter(e.kind for e in events)
     text = ", ".join(f"{n} {kind}" for kind, n in summary.items()) or "no events"
-    console.print(f"{len(events)} events ({text}) written to {escape(str(output))}"
-                  + (f"; report {escape(str(report_path))}" if report_path else ""),
+    written_to = [f"written to {escape(str(output))}"] if output else []
+    if report_path:
+        written_to.append(f"report {escape(str(report_path))}")
+    if save_reference and reference is not None:
+        written_to.append(f"reference ({reference.parts} good parts) saved to"
+                          f" {escape(str(save_reference))}")
+    console.print(f"{len(events)} events ({text}) " + "; ".join(written_to),
                   highlight=False, soft_wrap=True)  # fmt: skip
 
 

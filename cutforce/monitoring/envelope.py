@@ -223,25 +223,84 @@ class TeachIn:
         }
 
     def save(self, path: str | os.PathLike[str]) -> Path:
-        """Write the reference as JSON (atomically)."""
+        """Write the reference as JSON (atomically).
+
+        Parameters
+        ----------
+        path : path-like
+            Target file (its directory must exist).
+
+        Returns
+        -------
+        Path
+            The file written.
+        """
         return atomic_write_text(path, json.dumps(self.to_dict(), indent=1))
 
     @classmethod
     def load(cls, path: str | os.PathLike[str], config: MonitorConfig) -> TeachIn:
-        """Read a reference written by :meth:`save`."""
-        data = json.loads(Path(path).read_text(encoding="utf-8"))
-        if data.get("format") != FORMAT:
-            raise ValueError(f"{path}: not a cutforce teach-in reference")
-        mean = np.array([math.nan if v is None else v for v in data["mean"]], dtype=float)
-        part = PartSummary(
-            data["spindle_speed"], data["flutes"], data["path_bin"], data["bins_per_tooth"],
-            PathProfile.from_dict(data["profile"]), mean,
-        )  # fmt: skip
+        """Read a reference written by :meth:`save`.
+
+        Parameters
+        ----------
+        path : path-like
+        config : MonitorConfig
+            Band settings; its ``path_bin`` and ``bins_per_tooth`` must be those the
+            reference was taught with.
+
+        Returns
+        -------
+        TeachIn
+
+        Raises
+        ------
+        ValueError
+            One line naming the file: not JSON, not a teach-in reference (another format or
+            version), fields missing or inconsistent, or taught with other path or tooth
+            bins than ``config``'s.
+        OSError
+            If the file cannot be read.
+        """
+        text = Path(path).read_text(encoding="utf-8", errors="replace")
+        try:
+            data = json.loads(text)
+        except ValueError as exc:
+            raise ValueError(f"{path}: not a cutforce teach-in reference (not JSON: {exc})"
+                             ) from None  # fmt: skip
+        if not isinstance(data, dict) or data.get("format") != FORMAT:
+            found = data.get("format") if isinstance(data, dict) else None
+            raise ValueError(f"{path}: not a cutforce teach-in reference (format"
+                             f" {found!r}, expected {FORMAT!r})")  # fmt: skip
+        try:
+            mean = np.array([math.nan if v is None else v for v in data["mean"]], dtype=float)
+            bin_spread = np.asarray(data["bin_spread"], dtype=float)
+            part = PartSummary(
+                float(data["spindle_speed"]), int(data["flutes"]), float(data["path_bin"]),
+                int(data["bins_per_tooth"]), PathProfile.from_dict(data["profile"]), mean,
+            )  # fmt: skip
+            parts, spread = int(data["parts"]), float(data["spread"])
+            floor_spread = float(data["floor_spread"])
+        except (KeyError, TypeError, ValueError) as exc:
+            what = f"field {exc}" if isinstance(exc, KeyError) else str(exc)
+            raise ValueError(f"{path}: damaged teach-in reference ({what})") from None
+        problems = []
+        if mean.ndim != 1 or bin_spread.shape != mean.shape:
+            problems.append(f"{bin_spread.size} bin spreads for {mean.size} bins")
+        if parts < 1 or not (spread >= 0 and floor_spread >= 0):
+            problems.append("parts, spread or floor spread out of range")
+        if part.spindle_speed <= 0 or part.flutes < 1:
+            problems.append("spindle speed or flutes out of range")
+        if problems:
+            raise ValueError(f"{path}: damaged teach-in reference ({'; '.join(problems)})")
+        if part.path_bin != config.path_bin or part.bins_per_tooth != config.bins_per_tooth:
+            raise ValueError(f"{path}: taught with path bins of {part.path_bin * 1e3:g} mm and"
+                             f" {part.bins_per_tooth} tooth bins, the monitors use"
+                             f" {config.path_bin * 1e3:g} mm and {config.bins_per_tooth}")
         ref = cls([part], config)
-        ref.parts = int(data["parts"])
-        ref.spread = float(data["spread"])
-        ref.floor_spread = float(data["floor_spread"])
-        ref.bin_spread = np.asarray(data["bin_spread"], dtype=float)
+        ref.parts = parts
+        ref.spread = spread
+        ref.floor_spread = floor_spread
+        ref.bin_spread = bin_spread
         return ref
 
 
