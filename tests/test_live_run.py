@@ -25,6 +25,7 @@ import numpy as np
 import paho.mqtt.client as paho
 import pyarrow.parquet as pq
 import pytest
+from click.testing import CliRunner
 from live_helpers import (
     Running,
     chromium_page,
@@ -35,15 +36,29 @@ from live_helpers import (
     wait_for,
 )
 
+from cutforce import cli
 from cutforce.estimation import EstimatorSettings, estimate_force
 from cutforce.friction import load_friction
 from cutforce.identification.stage_file import load_stage
 from cutforce.io import load_trace
-from cutforce.live import LiveSettings, latest_run, parse_source, read_archive, tool_monitors
+from cutforce.live import (
+    LiveSettings,
+    latest_run,
+    monitor_kinds,
+    parse_source,
+    read_archive,
+    tool_monitors,
+)
 from cutforce.live.frames import encode_frame
 from cutforce.live_demo import prepare_live_demo
 from cutforce.machine import load_machine
-from cutforce.monitoring import ProcessInfo
+from cutforce.monitoring import (
+    DEFAULT_CONFIG,
+    ProcessInfo,
+    TeachIn,
+    monitor_estimate,
+    read_monitor_input,
+)
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 Q_MOTOR = 2 * math.pi / 131072  # the demo machine's encoders: 17 bit, 20 nm
@@ -393,3 +408,86 @@ def test_the_sender_in_docs_live_md_feeds_a_udp_source(demo):
         assert h["frames"]["lost"] == h["frames"]["malformed"] == h["breaks"] == 0
     finally:
         live.stop()
+
+
+@pytest.fixture(scope="module")
+def demo_reference(demo, tmp_path_factory):
+    """The demo's cut taught as one good part, saved as ``cutforce monitor --save-reference``."""
+    f = demo["files"]
+    est = EstimatorSettings.for_machine(demo["machine"], f.method)
+    read = read_monitor_input(f.cut, demo["machine"], demo["stage"], est, demo["friction"])
+    result = monitor_estimate(read.data, ProcessInfo(7000.0, 2),
+                              sample_period=read.sample_period, delay=read.delay)  # fmt: skip
+    return TeachIn([result.part], DEFAULT_CONFIG).save(
+        tmp_path_factory.mktemp("reference") / "reference.json")
+
+
+def edited_reference(path, target, edit):
+    data = json.loads(path.read_text())
+    edit(data)
+    target.write_text(json.dumps(data))
+    return target
+
+
+def run_with_reference(demo, reference_path):
+    """Replay the demo's cut (4x) against a reference file; return the run, its status, lines."""
+    process = ProcessInfo(7000.0, 2)
+    reference = TeachIn.load(reference_path, DEFAULT_CONFIG)
+    live = Running(settings(demo, f"replay:{demo['files'].cut}", rate=4.0,
+                            monitors=tool_monitors(process, reference=reference),
+                            kinds=monitor_kinds(process, reference)))  # fmt: skip
+    try:
+        wait_for(lambda: live.run.ended, 60, "the end of the replay")
+        status = live.status()
+    finally:
+        live.stop()
+    return live, status
+
+
+def test_a_taught_reference_judges_the_stream_live(demo, demo_reference, tmp_path):
+    """Envelopes on the live stream: a reference that cut twice as hard flags the cut."""
+
+    def harder(d):  # twice the level, a band of many parts (one part's band is wide)
+        d.update(parts=20, mean=[None if v is None else 2.0 * v for v in d["mean"]],
+                 bin_spread=[0.0 if v is None else 0.1 * v for v in d["mean"]])  # fmt: skip
+
+    harder = edited_reference(demo_reference, tmp_path / "harder.json", harder)
+    live, status = run_with_reference(demo, harder)
+    assert {"air_cut", "envelope"} <= set(status["config"]["kinds"])
+    assert status["health"]["last_monitor_error"] == ""
+    kinds = [e["kind"] for e in live.run.pipeline.alarms.events]
+    assert "envelope" in kinds, kinds
+    assert "breakage" in kinds, kinds
+    envelope = next(e for e in live.run.pipeline.alarms.events if e["kind"] == "envelope")
+    assert "below the taught band" in envelope["detail"]
+    assert not any("monitor error" in x for x in live.lines)
+    # the reference as taught: the same cut stays inside its band
+    live, status = run_with_reference(demo, demo_reference)
+    assert status["health"]["last_monitor_error"] == ""
+    assert [e["kind"] for e in live.run.pipeline.alarms.events] == ["breakage"]
+
+
+def test_a_reference_of_another_path_is_shown_and_the_stream_judged_without_it(
+    demo, demo_reference, tmp_path
+):
+    shifted = edited_reference(demo_reference, tmp_path / "shifted.json", lambda d: d[
+        "profile"].update(start=d["profile"]["start"] + 5e-3))  # fmt: skip
+    live, status = run_with_reference(demo, shifted)
+    error = status["health"]["last_monitor_error"]
+    assert "reference is from another program: it starts at" in error
+    assert any(x.startswith("monitor error: ") and "it starts at" in x for x in live.lines)
+    # the first-part monitors went on: the breaking flute is still the alarm
+    assert [e["kind"] for e in live.run.pipeline.alarms.events] == ["breakage"]
+
+
+def test_live_refuses_a_reference_of_another_spindle_speed_before_serving(demo, demo_reference,
+                                                                          tmp_path):  # fmt: skip
+    other = edited_reference(demo_reference, tmp_path / "other.json",
+                             lambda d: d.update(spindle_speed=8000.0))  # fmt: skip
+    result = CliRunner().invoke(cli.main, ["live", *cli_args(
+        demo, f"replay:{demo['files'].cut}", "--reference-file", str(other))])  # fmt: skip
+    assert result.exit_code == 1, result.output
+    line = result.stderr.strip().splitlines()[-1]
+    assert line.startswith("error: ")
+    assert "other.json" in line
+    assert "spindle speed 7000 min^-1, the reference's 8000 min^-1" in line

@@ -3,15 +3,18 @@
 Usage::
 
     cutforce live --machine M --stage S --friction F [--method medob|kalman]
-        --spindle-speed RPM --flutes Z [--force-limit N] [--no-monitors] --source SRC
+        --spindle-speed RPM --flutes Z [--force-limit N] [--no-monitors]
+        [--reference-file REF.json] --source SRC
         [--host H] [--port P]
         [--events E.jsonl] [--archive DIR] [--exit-at-end] [--rate R]
     cutforce live --demo [--port P] [--rate R] [--exit-at-end]
 
 The library behind it is :mod:`cutforce.live` (docs/live.md: sources, the frame layout,
 the page's protocol). Errors before serving (a missing file, a busy port, an unreadable
-replay) are one ``error: ...`` line and exit code 1; Ctrl-C ends the run cleanly (exit 0)
-with the archive closed.
+replay, a reference of another spindle speed or flute count) are one ``error: ...`` line and
+exit code 1; a reference whose path does not match the stream's is shown on the page's
+health panel and as a ``monitor error: ...`` line, and the part is judged without it. Ctrl-C
+ends the run cleanly (exit 0) with the archive closed.
 """
 
 from __future__ import annotations
@@ -53,6 +56,11 @@ _SOURCE_HELP = ("replay:FILE (any file the readers take, paced in real time), ud
 @click.option("--monitors/--no-monitors", default=True, show_default=True,
               help="Run the tool monitors (breakage, chipping, chatter, overload) on the"
               " estimate.")
+@click.option("--reference-file", "reference_file",
+              type=click.Path(dir_okay=False, path_type=Path), metavar="REF.json",
+              help="A reference written by cutforce monitor --save-reference: the stream is"
+              " also judged against it (envelopes, air cut). Another spindle speed or flute"
+              " count is refused before serving; another path on the page.")
 @click.option("--source", "source_text", metavar="SRC", help=_SOURCE_HELP)
 @click.option("--host", default="127.0.0.1", show_default=True,
               help="Address the page is served on; 0.0.0.0 serves every network interface.")
@@ -81,6 +89,7 @@ def live_command(
     flutes: int | None,
     force_limit: float | None,
     monitors: bool,
+    reference_file: Path | None,
     source_text: str | None,
     host: str,
     port: int,
@@ -100,8 +109,8 @@ def live_command(
     ends it.
     """
     from cutforce.live import LiveRun, LiveSettings, parse_source
-    from cutforce.live.monitors import tool_monitors
-    from cutforce.monitoring import ProcessInfo
+    from cutforce.live.monitors import monitor_kinds, tool_monitors
+    from cutforce.monitoring import DEFAULT_CONFIG, ProcessInfo, TeachIn
 
     err = stderr()
     if demo:
@@ -132,6 +141,8 @@ def live_command(
                                     ("--source", source_text)) if v is None]  # fmt: skip
     if missing:
         raise click.UsageError(f"missing {', '.join(missing)} (or use --demo)")
+    if reference_file is not None and not monitors:
+        raise click.UsageError("--reference-file needs the monitors (drop --no-monitors)")
     try:
         source = parse_source(source_text)
     except ValueError as exc:
@@ -143,14 +154,22 @@ def live_command(
         run_info = {"machine": str(machine_path), "stage": str(stage_path),
                     "friction": str(friction_path or ""), "method": method,
                     "lag_compensation": settings.lag_compensation,
-                    "force_limit": force_limit, "monitors": monitors}  # fmt: skip
+                    "force_limit": force_limit, "monitors": monitors,
+                    "reference": str(reference_file or "")}  # fmt: skip
         process = ProcessInfo(spindle_speed, flutes, force_limit=force_limit)
-        kinds = ("breakage", "chipping", "chatter") + (("overload",) if force_limit else ())
+        reference = None
+        if reference_file is not None:
+            reference = TeachIn.load(reference_file, DEFAULT_CONFIG)
+            try:
+                reference.check(process)
+            except ValueError as exc:
+                raise ValueError(f"{reference_file}: {exc}") from None
+        kinds = monitor_kinds(process, reference)
         live = LiveRun(LiveSettings(
             machine=machine, stage=stage, friction=fmap, settings=settings,
             spindle_speed=spindle_speed, flutes=flutes, source=source, host=host, port=port,
             events=events_path, archive=archive_dir, exit_at_end=exit_at_end, rate=rate,
-            monitors=tool_monitors(process) if monitors else None,
+            monitors=tool_monitors(process, reference=reference) if monitors else None,
             kinds=kinds if monitors else (), run_info=run_info,
         ), log=lambda line: click.echo(line))  # fmt: skip
         if live.archive_folder is not None:

@@ -13,7 +13,7 @@ docs/live.md describes the frame, the page's protocol and why this stack.
 
 from cutforce.live.archive import Archive, ArchiveContents, latest_run, read_archive
 from cutforce.live.frames import Block, Frame, FrameError, FrameJoiner, decode_frame, encode_frame
-from cutforce.live.monitors import LiveToolMonitor, tool_monitors
+from cutforce.live.monitors import LiveToolMonitor, monitor_kinds, tool_monitors
 from cutforce.live.pipeline import LivePipeline, Monitor, MonitorChunk, MonitorFactory
 from cutforce.live.runner import DEFAULT_PORT, LiveRun, LiveSettings
 from cutforce.live.sources import SourceSpec, parse_source
@@ -39,6 +39,7 @@ __all__ = [
     "decode_frame",
     "encode_frame",
     "latest_run",
+    "monitor_kinds",
     "parse_source",
     "read_archive",
     "tool_monitors",

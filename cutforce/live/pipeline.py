@@ -16,6 +16,7 @@ stream's continuity. Each event goes, in this order, to the archive, to every
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time as _time
 from collections import deque
@@ -312,7 +313,9 @@ class LivePipeline:
         t = np.arange(samples) * sample_period
         chunk = MonitorChunk(t, np.zeros(samples), np.ones(samples, dtype=bool), t * 1e-3)
         for monitor in self._monitor_factory(sample_period, 0.0):
-            monitor.process(chunk)
+            # a reference refuses the synthetic path (it starts elsewhere): compiled all the same
+            with contextlib.suppress(ValueError):
+                monitor.process(chunk)
 
     def _restart(self, block: Block) -> None:
         """Start estimator, monitors and view over: continuity breaks before ``block``."""

@@ -140,7 +140,7 @@ class LiveRun:
     ----------
     settings : LiveSettings
     log : callable
-        Receives the lines to show the user (the URL, the end).
+        Receives the lines to show the user (the URL, the end, a monitor's error).
     """
 
     def __init__(self, settings: LiveSettings, log: Callable[[str], None] = print) -> None:
@@ -219,8 +219,13 @@ class LiveRun:
         def queue_of() -> Any:
             return getattr(self.source, "queue", None)
 
+        shown = ""
         async for block in _gathered(self.source.blocks(), queue_of, BLOCK_DURATION):
             self.pipeline.feed(block)
+            error = self.pipeline.counters.last_monitor_error
+            if error != shown:  # a refused reference, say: the user must see why
+                self.log(f"monitor error: {error}")
+                shown = error
         self.ended = True
         self.log(f"replay ended: {self.pipeline.counters.samples} samples,"
                  f" {self.pipeline.counters.events} events")
