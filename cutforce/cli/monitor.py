@@ -271,7 +271,8 @@ def monitor_command(
     if report_path:
         written_to.append(f"report {escape(str(report_path))}")
     if save_reference and reference is not None:
-        written_to.append(f"reference ({reference.parts} good parts) saved to"
+        parts = f"{reference.parts} good part" + ("s" if reference.parts != 1 else "")
+        written_to.append(f"reference ({parts}) saved to"
                           f" {escape(str(save_reference))}")
     console.print(f"{len(events)} events ({text}) " + "; ".join(written_to),
                   highlight=False, soft_wrap=True)  # fmt: skip
