@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import math
@@ -382,3 +383,22 @@ def test_monitor_input_reads_only_the_logged_table_position() -> None:
     np.testing.assert_array_equal(data.force[2:], 1.0)  # the estimate, never force_true
     assert not data.valid[:2].any()  # no position known yet
     np.testing.assert_array_equal(data.table_position[2:], trace.table_position[:-2])
+
+
+def test_a_saved_teach_in_loads_with_the_same_band_and_refuses_other_bins(tmp_path) -> None:
+    rng = np.random.default_rng(3)
+    profile = PathProfile(0.01, 0.06, 0.05, (0.04,))
+    base = np.r_[np.full(20, 0.2), np.full(160, 10.0), np.full(20, 0.2)]
+    parts = [PartSummary(7000.0, 2, DEFAULT_CONFIG.path_bin, DEFAULT_CONFIG.bins_per_tooth,
+                         profile, np.where(np.arange(200) == 5, np.nan,
+                                           base * (1 + 0.03 * rng.standard_normal(200))))
+             for _ in range(3)]  # fmt: skip
+    ref = TeachIn(parts, DEFAULT_CONFIG)
+    loaded = TeachIn.load(ref.save(tmp_path / "ref.json"), DEFAULT_CONFIG)
+    for a, b in zip(ref.band(), loaded.band(), strict=True):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(ref.cutting, loaded.cutting)
+    assert (loaded.parts, loaded.first.profile) == (3, profile)
+    coarse = dataclasses.replace(DEFAULT_CONFIG, path_bin=0.5e-3)
+    with pytest.raises(ValueError, match=r"ref\.json: taught with path bins of 0\.25 mm"):
+        TeachIn.load(tmp_path / "ref.json", coarse)
