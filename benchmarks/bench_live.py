@@ -210,7 +210,7 @@ def main() -> None:
     print(f"  samples dropped: {dropped} (archived {full['archived']} of {len(trace)}),"
           f" exit {full['exit']}   target 0")
     print(f"  monitor events: {full['events']}"
-          + (f" (flute 0 breaks at {files.breakage_time:.4f} s)" if files.passes == 1 else ""))
+          + (f" (a flute breaks at {files.breakage_time:.4f} s)" if files.passes == 1 else ""))
     print(json.dumps({"batch_cpu": batch, **full}))
 
 

@@ -62,7 +62,7 @@ class LiveDemoFiles:
         [s] of full engagement.
     seed : int
     breakage_time : float
-        [s] on the cut's clock: when flute 0 breaks (the simulator's truth, for the demo's
+        [s] on the cut's clock: when a flute breaks (the simulator's truth, for the demo's
         message and the tests; the estimator and the monitors never read it); NaN for a
         cut of several passes.
     passes : int

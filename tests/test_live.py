@@ -350,3 +350,19 @@ def test_the_archive_merges_segments_and_a_crash_between_leaves_every_row_once(t
     np.testing.assert_array_equal(back.column("time").to_numpy(), np.arange(70.0))
     with pytest.raises(FileExistsError, match="holds a run already"):
         Archive(tmp_path / "run", {}, clock=lambda: 0.0)
+
+
+def test_the_view_draws_the_monitors_teeth_with_their_flute_numbers():
+    """Once the monitors give teeth, the page's bars are theirs, not the view's tooth clock."""
+    view = LiveView(50e-6, 7000.0, 2)
+    t = np.arange(2000) * 50e-6
+    view.append(t, np.sin(2 * np.pi * 233.3 * t), np.ones(t.shape[0], dtype=bool))
+    own = view.tooth_peaks()
+    assert len(own.peak) > 0
+    np.testing.assert_array_equal(own.flute, own.tooth % 2)  # the view's own clock
+    view.add_teeth(np.array([1, 0, 1]), np.array([5.0, 1.0, 6.0]))
+    view.append(t + 0.1, np.sin(2 * np.pi * 233.3 * t), np.ones(t.shape[0], dtype=bool))
+    teeth = view.tooth_peaks()
+    np.testing.assert_array_equal(teeth.flute, [1, 0, 1])  # the clock's teeth are gone
+    np.testing.assert_array_equal(teeth.peak, np.float32([5.0, 1.0, 6.0]))
+    np.testing.assert_array_equal(teeth.tooth, [0, 1, 2])

@@ -57,6 +57,7 @@ from cutforce.monitoring import (
     ProcessInfo,
     TeachIn,
     monitor_estimate,
+    monitor_input,
     read_monitor_input,
 )
 
@@ -346,7 +347,10 @@ def test_the_page_loads_updates_shows_the_alarm_in_time_and_survives_a_reload(de
             page.reload()
             page.wait_for_function("window.cutforce.updates > 5")
             assert page.evaluate("window.cutforce.alarms.length") >= 1  # the list is kept
-            assert live.status()["health"]["samples"] > before
+            health = live.status()["health"]
+            # the command went on: more samples, unless the 6 s replay ended meanwhile (a
+            # loaded machine draws slowly)
+            assert health["samples"] > before or health["source_ended"]
             assert errors == []
         page_reports = live.run.hub.reports
         assert len(page_reports) == 2
@@ -376,7 +380,15 @@ def test_a_breaking_flute_is_an_alarm_on_the_page_within_half_a_second(demo, tmp
             sync = page.evaluate("window.cutforce.latency")["rtt"] / 2000.0
             assert -sync < alarm["shown_latency"] <= 0.5
             assert page.locator("#alarms tbody tr[data-kind=breakage]").count() == 1
-            assert "flute 0" in page.locator("#banner-text").inner_text()
+            flute = live.run.pipeline.alarms.events[0]["data"]["flute"]
+            assert f"flute {flute} lost" in page.locator("#banner-text").inner_text()
+            # the bars are the monitors' teeth: the flute the alarm names cuts the least
+            time.sleep(0.3)
+            teeth = live.run.pipeline.view.tooth_peaks()
+            assert len(teeth.peak) >= 8
+            broken = teeth.flute == flute
+            assert np.nanmean(teeth.peak[broken]) < 0.7 * np.nanmean(teeth.peak[~broken])
+            assert f"flute {flute}</b>" in page.locator("#teeth-note").inner_html()
             assert errors == []
             time.sleep(0.5)
             target = tmp_path / "live.png"
@@ -387,6 +399,21 @@ def test_a_breaking_flute_is_an_alarm_on_the_page_within_half_a_second(demo, tmp
     finally:
         live.stop()
     assert [e["kind"] for e in live.run.pipeline.alarms.events] == ["breakage"]
+
+
+def test_the_breakage_alarm_names_the_flute_that_stopped_cutting(demo):
+    """The alarm's flute is the one whose teeth (the monitors' own windows) lose their cut."""
+    trace = demo["trace"]
+    settings = EstimatorSettings.for_machine(demo["machine"], demo["files"].method)
+    estimate = estimate_force(trace, demo["stage"], demo["friction"], settings)
+    result = monitor_estimate(monitor_input(trace, estimate), ProcessInfo(7000.0, 2),
+                              sample_period=estimate.sample_period, delay=estimate.delay)
+    alarm = result.of_kind("breakage")[0]
+    teeth = result.teeth
+    after = (teeth.end > alarm.time + 0.05) & (teeth.end < alarm.time + 0.3)
+    means = [np.nanmean(teeth.mean[after & (teeth.flute == k)]) for k in (0, 1)]
+    assert alarm.data["flute"] == int(np.argmin(means)), means
+    assert min(means) < 0.3 * max(means)
 
 
 def test_the_sender_in_docs_live_md_feeds_a_udp_source(demo):

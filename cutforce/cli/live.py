@@ -130,7 +130,7 @@ def live_command(
             progress(1.0)
         click.echo(f"demo files {'written to' if made else 'found in'} {files.folder}:"
                    f" a {files.duration:g} s cut at {files.spindle_speed:g} min^-1 ({method}),"
-                   f" {files.flutes} flutes; flute 0 breaks at {files.breakage_time:.2f} s of"
+                   f" {files.flutes} flutes; a flute breaks at {files.breakage_time:.2f} s of"
                    " the replay (watch for the alarm)")
         machine_path, stage_path, friction_path = files.machine, files.stage, files.friction
         source_text = f"replay:{files.cut}"

@@ -21,6 +21,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import numpy as np
+
 from cutforce.live.pipeline import Monitor, MonitorChunk, MonitorFactory
 from cutforce.monitoring import (
     DEFAULT_CONFIG,
@@ -78,6 +80,18 @@ class LiveToolMonitor:
             self.active.reset()
             self.active.process(data)  # keeps the part's state continuous
             raise
+
+    def tooth_peaks(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Return the teeth the last chunk completed: (flute, peak [N]), oldest first.
+
+        The monitors place the windows on the force itself and number the flutes, so the
+        page's per-tooth bars (:meth:`cutforce.live.view.LiveView.add_teeth`) carry the same
+        flute numbers as the alarms.
+        """
+        teeth = self.active.last_teeth
+        if teeth is None or len(teeth) == 0:
+            return None
+        return teeth.flute, teeth.peak
 
     def reset(self) -> None:
         """Start over after a break of the stream (a new part for the monitors)."""

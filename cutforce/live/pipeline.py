@@ -84,7 +84,11 @@ class Event(Protocol):
 
 
 class Monitor(Protocol):
-    """A streaming monitor (``cutforce.monitoring.ToolMonitor`` is one)."""
+    """A streaming monitor (``cutforce.live.monitors.LiveToolMonitor`` is one).
+
+    A monitor may also have ``tooth_peaks() -> (flute, peak) or None``: the teeth the last
+    chunk completed, which the page then draws instead of its own tooth clock's.
+    """
 
     def process(self, chunk: MonitorChunk) -> Sequence[Event]:
         """Consume one chunk, return the events it completed."""
@@ -379,6 +383,10 @@ class LivePipeline:
                 continue
             for event in events:
                 out.append(self._dispatch(event.to_dict()))
+            teeth = getattr(monitor, "tooth_peaks", None)  # optional: the monitors' teeth
+            if teeth is not None and (found := teeth()) is not None:
+                assert self.view is not None
+                self.view.add_teeth(*found)
         return out
 
     def _dispatch(self, event: dict[str, Any]) -> dict[str, Any]:

@@ -121,7 +121,8 @@ class ToothPeaks:
     flute : ndarray of int
         Flute index 0..z-1 of each.
     tooth : ndarray of int
-        Tooth-period number on the source's clock.
+        Tooth number: tooth periods on the source's clock, or the count of the monitors'
+        teeth when they give them (:meth:`LiveView.add_teeth`).
     """
 
     peak: np.ndarray
@@ -196,7 +197,11 @@ class LiveView:
         self.offset = 0.0  # display time − estimate time
         self._last_time = math.nan  # last estimate time
         self._tooth = None  # (tooth number, running peak) of the open tooth period
-        self._peaks: deque[tuple[int, float]] = deque(maxlen=TOOTH_REVOLUTIONS * self.flutes)
+        # (tooth number, peak, flute) of the last revolutions' completed teeth
+        self._peaks: deque[tuple[int, float, int]] = deque(
+            maxlen=TOOTH_REVOLUTIONS * self.flutes)
+        self._monitor_teeth = False  # the teeth come from the monitors (add_teeth)
+        self._teeth_seen = 0
 
     # -- input ---------------------------------------------------------------------------
     def restart(self, first_time: float, wall_elapsed: float) -> float:
@@ -230,7 +235,8 @@ class LiveView:
         smooth = self._smooth(force)
         self._ring.append(time + self.offset, force, smooth, valid)
         self._last_time = float(time[-1])
-        self._teeth(time, smooth, valid)
+        if not self._monitor_teeth:
+            self._teeth(time, smooth, valid)
 
     def _smooth(self, force: np.ndarray) -> np.ndarray:
         """Apply the display low-pass, state carried; NaN (no estimate) restarts it."""
@@ -265,23 +271,47 @@ class LiveView:
             if self._tooth is not None and self._tooth[0] == t:
                 p = np.fmax(self._tooth[1], p)
             elif self._tooth is not None:
-                self._peaks.append(self._tooth)
+                self._close_tooth()
             if k < len(starts) - 1:
-                self._peaks.append((int(t), float(p)))
+                self._peaks.append((int(t), float(p), int(t) % self.flutes))
                 self._tooth = None
             else:
                 self._tooth = (int(t), float(p))
 
     def _close_tooth(self) -> None:
         if self._tooth is not None:
-            self._peaks.append(self._tooth)
+            t, p = self._tooth
+            self._peaks.append((t, p, t % self.flutes))
             self._tooth = None
+
+    def add_teeth(self, flute: np.ndarray, peak: np.ndarray) -> None:
+        """Take the teeth from the tool monitors instead of the view's own tooth clock.
+
+        The monitors place each tooth window on the force (where one flute's cut ends and the
+        next begins) and number the flutes; drawn with those numbers, the page's bars and the
+        alarms name the same flute. From the first call on the view's clock is not used.
+
+        Parameters
+        ----------
+        flute : ndarray of int
+            Flute index 0..z-1 of each completed tooth, oldest first.
+        peak : ndarray of float
+            Its peak force [N] (NaN: no valid sample).
+        """
+        if not self._monitor_teeth:
+            self._monitor_teeth = True
+            self._tooth = None
+            self._peaks.clear()
+        for f, p in zip(flute.tolist(), peak.tolist(), strict=True):
+            self._peaks.append((self._teeth_seen, float(p), int(f)))
+            self._teeth_seen += 1
 
     def tooth_peaks(self) -> ToothPeaks:
         """Return the peaks of the completed tooth periods of the last revolutions."""
-        tooth = np.array([t for t, _ in self._peaks], dtype=np.int64)
-        peak = np.array([p for _, p in self._peaks], dtype=np.float32)
-        return ToothPeaks(peak, tooth % self.flutes, tooth)
+        tooth = np.array([t for t, _, _ in self._peaks], dtype=np.int64)
+        peak = np.array([p for _, p, _ in self._peaks], dtype=np.float32)
+        flute = np.array([f for _, _, f in self._peaks], dtype=np.int64)
+        return ToothPeaks(peak, flute, tooth)
 
     # -- envelope, spectrum --------------------------------------------------------------
     def envelope(self, window: float, width: int, smooth: bool = True) -> Envelope:

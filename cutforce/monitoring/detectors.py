@@ -308,8 +308,9 @@ def breakage_step(
             e_row[E_DETECT] = t
             e_row[E_VALUE] = d / sigma
             e_row[E_THRESHOLD] = -kb
-            # the flute whose tooth window held the middle of the deficit
-            k = math.floor(((s[S_NEG_N] - 0.5 * tooth) * par[P_BIN_RATE] - s[S_SHIFT]) / par[P_M])
+            # the flute whose tooth window holds the sample where the deficit began (the
+            # missing cut starts there; half a tooth earlier is the previous flute's window)
+            k = math.floor((s[S_NEG_N] * par[P_BIN_RATE] - s[S_SHIFT]) / par[P_M])
             e_row[E_FLUTE] = int(k) % int(par[P_Z])
             e_row[E_RELATIVE] = e / s[S_TRMS]
             e_row[E_SIGMA] = sigma

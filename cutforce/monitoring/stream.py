@@ -250,6 +250,7 @@ class ToolMonitor:
         self._warnings: list[str] = []
         self._last_s = 0.0
         self._last_t = math.nan
+        self.last_teeth: ToothRecords | None = None
 
     def process(self, chunk: MonitorInput) -> list[MonitorEvent]:
         """Consume one chunk; return the events it completed, in order of detection.
@@ -287,6 +288,7 @@ class ToolMonitor:
         events.extend(_delayed(e, self.delay) for e in self._envelope.process(teeth, s_end))
         self._last_s = float(path[-1])
         self._last_t = float(chunk.time[-1])
+        self.last_teeth = teeth  # the live view draws the monitors' own tooth windows
         if self.keep_teeth:
             self._records.append(teeth)
         events.sort(key=lambda e: (e.detected_at, e.time, e.kind))

@@ -221,7 +221,7 @@ function drawTeeth(u) {
   const lastRev = [];
   for (let i = Math.max(0, peaks.length - z); i < peaks.length; i++) lastRev[flutes[i]] = peaks[i];
   $("teeth-note").innerHTML = lastRev.length ?
-    "last revolution: " + lastRev.map((p, k) => `<b style="color:${FLUTE_COLORS[k % FLUTE_COLORS.length]}">■ flute ${k + 1}</b> ${p === p ? p.toFixed(1) : "–"} N`).join(", ") : "";
+    "last revolution: " + lastRev.map((p, k) => `<b style="color:${FLUTE_COLORS[k % FLUTE_COLORS.length]}">■ flute ${k}</b> ${p === p ? p.toFixed(1) : "–"} N`).join(", ") : "";
 }
 
 // -- monitors, alarms, health ------------------------------------------------------------
