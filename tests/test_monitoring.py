@@ -402,3 +402,48 @@ def test_a_saved_teach_in_loads_with_the_same_band_and_refuses_other_bins(tmp_pa
     coarse = dataclasses.replace(DEFAULT_CONFIG, path_bin=0.5e-3)
     with pytest.raises(ValueError, match=r"ref\.json: taught with path bins of 0\.25 mm"):
         TeachIn.load(tmp_path / "ref.json", coarse)
+
+
+def _one_tooth_dips(times: list[float], flute: int = 1, left: float = 0.3):
+    """Flute ``flute`` cuts only ``left`` of its chip on one tooth at each time, then recovers
+    (an excursion of the estimate that looks like a breakage for one tooth)."""
+    tooth = 60.0 / SPEED / 2
+
+    def amplitude(t):
+        a = np.ones((t.size, 2))
+        for t0 in times:
+            # the tooth of ``flute`` that starts at or after t0
+            k = math.ceil(t0 / tooth)
+            k += (k - flute) % 2
+            a[(t >= k * tooth) & (t < (k + 1) * tooth), flute] = left
+        return a
+
+    return amplitude
+
+
+def test_a_flute_that_recovers_on_its_next_tooth_is_not_broken() -> None:
+    # one-tooth losses of 70 % at 5.5-8 noise levels: the single-tooth statistic passes the
+    # breakage threshold, but the flute cuts again a revolution later; a broken flute would
+    # not (the decision waits for the flute's next tooth, issue 12's false alarms)
+    dips = [1.5, 1.9, 2.3, 2.7, 3.1, 3.5]
+    mon = ToolMonitor(ProcessInfo(SPEED, 2), DT, keep_teeth=True)
+    mon.process(synthetic(4.0, amplitude=_one_tooth_dips(dips), noise=2.2, seed=5))
+    result = mon.finish()
+    teeth = result.teeth
+    armed = (teeth.flags & 4) > 0
+    passed = armed & (teeth.z < -DEFAULT_CONFIG.breakage_sigma) & (teeth.flute == 1)
+    assert passed.sum() >= 3  # the statistic did cross the threshold on those teeth
+    assert [e for e in result.events if e.kind == "breakage"] == []
+    # the same loss, kept: found on the flute's next tooth, within about two revolutions
+    t_break = 2.0
+    revolution = 60.0 / SPEED
+
+    def kept(t):
+        a = np.ones((t.size, 2))
+        a[t >= t_break, 1] = 0.3
+        return a
+
+    events = run(synthetic(4.0, amplitude=kept, noise=2.2, seed=5))
+    assert events and events[0].kind == "breakage", events
+    assert events[0].data["flute"] == 1
+    assert events[0].detected_at - t_break < 2.2 * revolution

@@ -20,8 +20,12 @@ N_PAR = 20
 N_STATE = 42
 
 # -- per-flute state --------------------------------------------------------------------------
-F_P, F_G, F_U, F_CUSUM, F_CUSUM_T, F_COUNT, F_FEED, F_REV, F_Z1, F_D1, F_T1, F_R2 = range(12)
-N_FLUTE = 12
+(F_P, F_G, F_U, F_CUSUM, F_CUSUM_T, F_COUNT, F_FEED, F_REV, F_Z1, F_D1, F_T1, F_R2,
+ F_PEND, F_PEND_V, F_PEND_T, F_PEND_R, F_PEND_S) = range(17)  # fmt: skip
+N_FLUTE = 17
+#: F_PEND..F_PEND_S: a breakage decided by one tooth or one revolution of this flute, waiting
+#: for the flute's next tooth to confirm it (statistic, value, event time, relative loss,
+#: noise level of the decision)
 
 # -- outputs ----------------------------------------------------------------------------------
 (R_T0, R_T1, R_X, R_FEED, R_MEAN, R_PEAK, R_GAIN, R_RES, R_Z, R_LEVEL, R_NOISE, R_FLAGS,
@@ -52,3 +56,7 @@ CLIP = 9.0
 #: The breakage statistic is evaluated every this many samples (0.4 ms at 20 kHz).
 BREAKAGE_DECIMATION = 8
 
+#: A single-tooth or single-revolution breakage statistic beyond this many noise levels is
+#: reported at once; below, the flute's next tooth must confirm it (a broken flute stays
+#: broken; the estimate's excursions that pass the threshold last a revolution or two).
+IMMEDIATE_SIGMA = 8.0

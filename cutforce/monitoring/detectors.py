@@ -23,9 +23,15 @@ from cutforce.monitoring._layout import (
     E_THRESHOLD,
     E_TIME,
     E_VALUE,
+    IMMEDIATE_SIGMA,
     F_CUSUM,
     F_CUSUM_T,
     F_G,
+    F_PEND,
+    F_PEND_R,
+    F_PEND_S,
+    F_PEND_T,
+    F_PEND_V,
     F_U,
     F_Z1,
     KIND_BREAKAGE,
@@ -111,6 +117,7 @@ def latch(par: NDArray, s: NDArray, flute: NDArray) -> None:
     s[S_LATCH] = par[P_LATCH]
     flute[:, F_CUSUM] = 0.0
     flute[:, F_Z1] = math.nan
+    flute[:, F_PEND] = 0.0
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -150,7 +157,13 @@ def chipping_revolution(
             # a broken flute's share goes to the next one: y = 2·u_c, which must be able to
             # pass the threshold for the test to mean anything
             powered = 2.0 * flute[c, F_U] > par[P_KB] * sigma
-            if powered and y > par[P_KB] * sigma and -e_c > par[P_BETA] * flute[c, F_U]:
+            if (powered and y > par[P_KB] * sigma and -e_c > par[P_BETA] * flute[c, F_U]
+                    and y <= IMMEDIATE_SIGMA * sigma):  # fmt: skip
+                # decided when the flute's next tooth confirms it (tooth_window.close_tooth)
+                flute[c, F_PEND], flute[c, F_PEND_V] = SOURCE_PATTERN, -y / sigma
+                flute[c, F_PEND_T], flute[c, F_PEND_R] = s[S_REV_T], e_c / flute[c, F_U]
+                flute[c, F_PEND_S] = sigma
+            elif powered and y > par[P_KB] * sigma and -e_c > par[P_BETA] * flute[c, F_U]:
                 e_row = ev[min(n_ev, ev.shape[0] - 1)]  # the caller sizes ev; never past it
                 e_row[E_KIND] = KIND_BREAKAGE
                 e_row[E_TIME] = s[S_REV_T]

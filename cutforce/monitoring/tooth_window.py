@@ -29,6 +29,11 @@ from cutforce.monitoring._layout import (
     F_FEED,
     F_G,
     F_P,
+    F_PEND,
+    F_PEND_R,
+    F_PEND_S,
+    F_PEND_T,
+    F_PEND_V,
     F_R2,
     F_REV,
     F_T1,
@@ -36,6 +41,7 @@ from cutforce.monitoring._layout import (
     FLAG_ARMED,
     FLAG_ENGAGED,
     FLAG_STEADY,
+    IMMEDIATE_SIGMA,
     KIND_BREAKAGE,
     P_A_N,
     P_A_P,
@@ -278,16 +284,30 @@ def close_tooth(
         # ... and over this flute's last two teeth: a breakage stays, noise does not, so
         # that a loss a single tooth shows by less than the threshold is found a revolution on
         drop = resid / expected if expected > 0.0 else math.nan
+        # a decision of one tooth or one revolution on this flute waits for the flute's next
+        # tooth, which must have lost most of its cut too: a broken flute stays broken, while
+        # the estimate's excursions that pass the threshold last a revolution or two (the
+        # chain of armed teeth must not have broken in between: F_Z1 still set)
+        pend = flute[j, F_PEND] if math.isfinite(flute[j, F_Z1]) else 0.0
+        flute[j, F_PEND] = 0.0
         z2 = (zr + flute[j, F_Z1]) / math.sqrt(2.0)
         drop2 = 0.5 * (drop + flute[j, F_D1])
         t_pair = flute[j, F_T1]
         flute[j, F_Z1], flute[j, F_D1], flute[j, F_T1] = zr, drop, s[S_T_START]
         source = 0.0
-        if zr < -par[P_KB] and drop < -par[P_BETA] and p_j > par[P_KB] * sigma:
+        single = zr < -par[P_KB] and drop < -par[P_BETA] and p_j > par[P_KB] * sigma
+        if pend > 0.0 and drop < -par[P_BETA]:
+            source, value, relative = pend, flute[j, F_PEND_V], flute[j, F_PEND_R]
+            t_event, sigma = flute[j, F_PEND_T], flute[j, F_PEND_S]
+        elif single and zr < -IMMEDIATE_SIGMA:
             source, value, relative, t_event = SOURCE_TOOTH, zr, drop, s[S_T_START]
+        elif single:
+            flute[j, F_PEND], flute[j, F_PEND_V], flute[j, F_PEND_T] = SOURCE_TOOTH, zr, s[S_T_START]
+            flute[j, F_PEND_R], flute[j, F_PEND_S] = drop, sigma
         elif (z2 < -par[P_KB] and drop2 < -par[P_BETA]
               and math.sqrt(2.0) * p_j > par[P_KB] * sigma):  # fmt: skip
-            source, value, relative, t_event = SOURCE_TEETH, z2, drop2, t_pair
+            flute[j, F_PEND], flute[j, F_PEND_V], flute[j, F_PEND_T] = SOURCE_TEETH, z2, t_pair
+            flute[j, F_PEND_R], flute[j, F_PEND_S] = drop2, sigma
         if source > 0.0:
             e_row = ev[min(n_ev, ev.shape[0] - 1)]  # the caller sizes ev; never past it
             e_row[E_KIND] = KIND_BREAKAGE
