@@ -33,11 +33,13 @@ def study():
     )  # fmt: skip
 
 
-def test_breakage_found_within_a_revolution_and_a_half(study) -> None:
+def test_breakage_found_within_two_revolutions_and_a_half(study) -> None:
+    # a tooth or pattern decision waits one revolution for the flute's next tooth to confirm
+    # it (a broken flute stays broken): 1.5 revolutions before that confirmation, 2.5 with it
     (row,) = breakage_table(study)
     assert row["trials"] == 2
     assert row["detected"] == 2
-    assert row["max_revolutions"] < 1.5
+    assert row["max_revolutions"] < 2.5
     assert row["early_alarms"] == 0
 
 

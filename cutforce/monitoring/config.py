@@ -80,7 +80,9 @@ class MonitorConfig:
     breakage_sigma : float
         Breakage: a tooth's gain residual, or the per-sample statistic ``E``, below
         ``−breakage_sigma`` noise levels (5.5: below 0.03 false alarms per hour at
-        12 000 min⁻¹ for Gaussian noise, one independent test per tooth) ...
+        12 000 min⁻¹ for Gaussian noise, one independent test per tooth; the estimate's
+        tails are heavier, so the tooth and pattern decisions wait for the flute's next tooth
+        to confirm them, :mod:`cutforce.monitoring.teeth`) ...
     breakage_drop : float
         ... and a loss of more than ``breakage_drop`` of the tooth's expected gain, or of
         the RMS of the mean tooth waveform (a relative loss, so that load steps of a few per

@@ -76,6 +76,16 @@ period a revolution earlier). Summing the force first keeps the estimate's wide-
 small while the deficit of a broken flute grows with every sample: the alarm can come during
 the broken flute's first missing cut. The event time is where ``D`` fell below ``−3σ_D`` in
 this excursion.
+
+The tooth, two-teeth and flute-pattern decisions wait for the flute's next tooth (one
+revolution), which must have lost more than ``breakage_drop`` of its expected cut too: a
+broken flute stays broken, while the estimate's excursions that pass the threshold last a
+revolution or two (at 10 000–12 000 min⁻¹ the armed teeth of normal cutting fall below −5.5
+noise levels about 2000 times more often than Gaussian noise would, mostly as "the tooth
+before high, this one low"). A tooth or pattern statistic beyond ``IMMEDIATE_SIGMA`` (8)
+noise levels is reported at once (none of 454 000 armed teeth of normal cutting at 10 000 and
+12 000 min⁻¹ came below −7.5). The force integral decides at once (it raised none of the
+false alarms). The event time stays that of the first deciding tooth.
 """
 
 from __future__ import annotations
