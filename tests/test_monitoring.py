@@ -444,6 +444,7 @@ def test_a_flute_that_recovers_on_its_next_tooth_is_not_broken() -> None:
         return a
 
     events = run(synthetic(4.0, amplitude=kept, noise=2.2, seed=5))
-    assert events and events[0].kind == "breakage", events
+    assert events, events
+    assert events[0].kind == "breakage", events
     assert events[0].data["flute"] == 1
     assert events[0].detected_at - t_break < 2.2 * revolution

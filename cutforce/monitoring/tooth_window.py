@@ -302,8 +302,8 @@ def close_tooth(
         elif single and zr < -IMMEDIATE_SIGMA:
             source, value, relative, t_event = SOURCE_TOOTH, zr, drop, s[S_T_START]
         elif single:
-            flute[j, F_PEND], flute[j, F_PEND_V], flute[j, F_PEND_T] = SOURCE_TOOTH, zr, s[S_T_START]
-            flute[j, F_PEND_R], flute[j, F_PEND_S] = drop, sigma
+            flute[j, F_PEND], flute[j, F_PEND_V] = SOURCE_TOOTH, zr
+            flute[j, F_PEND_T], flute[j, F_PEND_R], flute[j, F_PEND_S] = s[S_T_START], drop, sigma
         elif (z2 < -par[P_KB] and drop2 < -par[P_BETA]
               and math.sqrt(2.0) * p_j > par[P_KB] * sigma):  # fmt: skip
             flute[j, F_PEND], flute[j, F_PEND_V], flute[j, F_PEND_T] = SOURCE_TEETH, z2, t_pair
