@@ -154,6 +154,12 @@ def spindle_sweep_table(result: SpindleSweepResult) -> Table:
     return table
 
 
+def preset_option(default: str) -> Any:
+    """Return the ``--preset NAME|FILE`` option of a study, with its default preset."""
+    return click.option("--preset", default=default, show_default=True,
+                        help="Simulator preset name or TOML file.")
+
+
 STAGE_OPTION = click.option(
     "--stage",
     "stage_source",
@@ -171,9 +177,7 @@ def study() -> None:
 
 
 @study.command("bandwidth")
-@click.option(
-    "--preset", default="ideal", show_default=True, help="Simulator preset name or TOML file."
-)
+@preset_option("ideal")
 @click.option(
     "--frequencies",
     callback=numbers_option("frequency"),
@@ -223,9 +227,7 @@ def bandwidth_command(
 
 
 @study.command("spindle-sweep")
-@click.option(
-    "--preset", default="paper2016", show_default=True, help="Simulator preset name or TOML file."
-)
+@preset_option("paper2016")
 @click.option(
     "--speeds",
     callback=numbers_option("spindle speed"),
@@ -455,9 +457,7 @@ def robustness_command(
 
 
 @study.command("monitoring")
-@click.option(
-    "--preset", default="paper2016", show_default=True, help="Simulator preset name or TOML file."
-)
+@preset_option("paper2016")
 @click.option(
     "--speeds",
     callback=numbers_option("spindle speed"),

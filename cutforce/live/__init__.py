@@ -14,7 +14,7 @@ docs/live.md describes the frame, the page's protocol and why this stack.
 from cutforce.live.archive import Archive, ArchiveContents, latest_run, read_archive
 from cutforce.live.frames import Block, Frame, FrameError, FrameJoiner, decode_frame, encode_frame
 from cutforce.live.monitors import LiveToolMonitor, monitor_kinds, tool_monitors
-from cutforce.live.pipeline import LivePipeline, Monitor, MonitorChunk, MonitorFactory
+from cutforce.live.pipeline import LivePipeline, Monitor, MonitorFactory
 from cutforce.live.runner import DEFAULT_PORT, LiveRun, LiveSettings
 from cutforce.live.sources import SourceSpec, parse_source
 from cutforce.live.view import LiveView
@@ -33,7 +33,6 @@ __all__ = [
     "LiveToolMonitor",
     "LiveView",
     "Monitor",
-    "MonitorChunk",
     "MonitorFactory",
     "SourceSpec",
     "decode_frame",

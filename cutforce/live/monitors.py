@@ -1,9 +1,9 @@
 """The tool monitors of :mod:`cutforce.monitoring` as the live pipeline's monitor plug-in.
 
-The pipeline hands every monitor a :class:`~cutforce.live.pipeline.MonitorChunk` (estimate
+The pipeline hands every monitor a :class:`~cutforce.monitoring.MonitorInput` (estimate
 time stamps, force, validity, table position at those time stamps) and calls ``reset`` at a
-break of the stream's continuity. :class:`LiveToolMonitor` turns each chunk into a
-:class:`~cutforce.monitoring.MonitorInput` for one :class:`~cutforce.monitoring.ToolMonitor`
+break of the stream's continuity. :class:`LiveToolMonitor` passes each chunk to one
+:class:`~cutforce.monitoring.ToolMonitor`
 (breakage, chipping, chatter, overload, path, and with a reference the envelopes and air
 cut), so a live stream is judged exactly as a file is: the events of
 ``cutforce monitor`` on the same samples, chunk by chunk.
@@ -23,7 +23,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from cutforce.live.pipeline import Monitor, MonitorChunk, MonitorFactory
+from cutforce.live.pipeline import Monitor, MonitorFactory
 from cutforce.monitoring import (
     DEFAULT_CONFIG,
     MonitorConfig,
@@ -61,7 +61,7 @@ class LiveToolMonitor:
         self.fallback = fallback
         self.active = monitor
 
-    def process(self, chunk: MonitorChunk) -> list[MonitorEvent]:
+    def process(self, chunk: MonitorInput) -> list[MonitorEvent]:
         """Judge one chunk; return the events it completed (in order of detection).
 
         Raises
@@ -70,15 +70,14 @@ class LiveToolMonitor:
             If the reference's program starts elsewhere than this part (at its first chunk;
             the fallback has taken that chunk, its events are dropped with the refusal).
         """
-        data = MonitorInput(chunk.time, chunk.force, chunk.valid, chunk.table_position)
         try:
-            return self.active.process(data)
+            return self.active.process(chunk)
         except ValueError:
             if self.fallback is None or self.active is self.fallback:
                 raise
             self.active = self.fallback
             self.active.reset()
-            self.active.process(data)  # keeps the part's state continuous
+            self.active.process(chunk)  # keeps the part's state continuous
             raise
 
     def tooth_peaks(self) -> tuple[np.ndarray, np.ndarray] | None:

@@ -4,9 +4,9 @@
 come (:meth:`LivePipeline.feed`), the web server reads its view, alarms and health.
 
 Monitors plug in through :class:`Monitor`: an object with ``process(chunk) -> events`` and
-``reset()``, where ``chunk`` has ``time`` (the estimate's time stamps: when the force
-acted), ``force``, ``valid`` and ``table_position`` (at those time stamps), as
-``cutforce.monitoring.ToolMonitor`` takes a ``MonitorInput``; an event has ``time``,
+``reset()``, where ``chunk`` is a :class:`cutforce.monitoring.MonitorInput` (``time``: the
+estimate's time stamps, when the force acted; ``force``, ``valid``, and ``table_position``
+at those time stamps), as ``cutforce.monitoring.ToolMonitor`` takes it; an event has ``time``,
 ``kind``, ``severity``, ``value``, ``threshold``, ``detail`` and ``to_dict()``
 (``MonitorEvent``). They are made at the first block, when the sample period and the
 estimator's delay are known (:data:`MonitorFactory`), and reset at every break of the
@@ -30,6 +30,7 @@ from cutforce.estimation.estimator import StreamingEstimator
 from cutforce.live.archive import Archive
 from cutforce.live.frames import Block
 from cutforce.live.view import LiveView
+from cutforce.monitoring import MonitorInput
 from cutforce.observers import ForceEstimate
 
 __all__ = [
@@ -38,34 +39,9 @@ __all__ = [
     "EventSink",
     "LivePipeline",
     "Monitor",
-    "MonitorChunk",
     "MonitorFactory",
     "PipelineCounters",
 ]
-
-
-@dataclass(frozen=True)
-class MonitorChunk:
-    """What a monitor is fed per chunk: the fields of ``cutforce.monitoring.MonitorInput``.
-
-    Parameters
-    ----------
-    time : ndarray of float64
-        When the force acted [s] (the estimate's time stamps).
-    force : ndarray of float64
-        [N] (finite; 0 where not valid).
-    valid : ndarray of bool
-    table_position : ndarray of float64
-        [m] at ``time`` (finite).
-    """
-
-    time: np.ndarray
-    force: np.ndarray
-    valid: np.ndarray
-    table_position: np.ndarray
-
-    def __len__(self) -> int:
-        return int(self.time.shape[0])
 
 
 class Event(Protocol):
@@ -90,7 +66,7 @@ class Monitor(Protocol):
     chunk completed, which the page then draws instead of its own tooth clock's.
     """
 
-    def process(self, chunk: MonitorChunk) -> Sequence[Event]:
+    def process(self, chunk: MonitorInput) -> Sequence[Event]:
         """Consume one chunk, return the events it completed."""
         ...
 
@@ -315,7 +291,7 @@ class LivePipeline:
         if self._monitor_factory is None:
             return
         t = np.arange(samples) * sample_period
-        chunk = MonitorChunk(t, np.zeros(samples), np.ones(samples, dtype=bool), t * 1e-3)
+        chunk = MonitorInput(t, np.zeros(samples), np.ones(samples, dtype=bool), t * 1e-3)
         for monitor in self._monitor_factory(sample_period, 0.0):
             # a reference refuses the synthetic path (it starts elsewhere): compiled all the same
             with contextlib.suppress(ValueError):
@@ -371,9 +347,8 @@ class LivePipeline:
     def _monitor(self, estimate: ForceEstimate, position: np.ndarray) -> list[dict[str, Any]]:
         if not self.monitors:
             return []
-        finite = np.isfinite(estimate.force)
-        chunk = MonitorChunk(estimate.time, np.where(finite, estimate.force, 0.0),
-                             estimate.valid & finite, position)  # fmt: skip
+        # a sample without a finite force is an invalid one with force 0 (MonitorInput)
+        chunk = MonitorInput(estimate.time, estimate.force, estimate.valid, position)
         out = []
         for monitor in self.monitors:
             try:
