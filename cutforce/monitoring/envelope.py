@@ -36,6 +36,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -50,6 +51,19 @@ __all__ = ["EnvelopeMonitor", "PartSummary", "TeachIn", "WearTrend"]
 
 FORMAT = "cutforce.teach-in/1"
 _CUTTING_SHARE = 0.25  # of the program's typical (90th percentile) level
+
+
+@numba.njit(cache=True)
+def _bin_teeth(bins: NDArray, use: NDArray, level: NDArray, start: NDArray, sums: NDArray,
+               counts: NDArray, starts: NDArray) -> None:  # fmt: skip
+    """Add the used teeth's levels to their path bins; the first one's start opens a bin."""
+    for k in range(bins.shape[0]):
+        if use[k]:
+            b = bins[k]
+            sums[b] += level[k]
+            counts[b] += 1
+            if math.isnan(starts[b]):
+                starts[b] = start[k]
 
 
 @dataclass(frozen=True)
@@ -367,13 +381,7 @@ class EnvelopeMonitor:
         use = ((teeth.flags & FLAG_STEADY) > 0) & np.isfinite(teeth.level)
         self._grow(int(bins.max()) + 1)
         self._last = max(self._last, int(bins.max()))
-        np.add.at(self._sum, bins[use], teeth.level[use])
-        np.add.at(self._count, bins[use], 1)
-        used = np.flatnonzero(use)
-        if used.size:  # the start of each bin's first steady tooth
-            b_used, first = np.unique(bins[used], return_index=True)
-            fresh = np.isnan(self._start[b_used])
-            self._start[b_used[fresh]] = teeth.start[used[first[fresh]]]
+        _bin_teeth(bins, use, teeth.level, teeth.start, self._sum, self._count, self._start)
         if self.reference is None:
             return out
         # the path only grows: a bin is complete when a tooth of a later bin arrives

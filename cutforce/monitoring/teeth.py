@@ -276,8 +276,8 @@ class ToothRecords:
 
     @classmethod
     def from_array(cls, rows: NDArray) -> ToothRecords:
-        """Columns of the kernel's record rows."""
-        cols = [rows[:, c].copy() for c in range(N_REC)]
+        """Columns of the kernel's record rows (views of ``rows``, which the caller hands over)."""
+        cols = list(np.ascontiguousarray(rows.T))
         cols[R_FLAGS] = cols[R_FLAGS].astype(np.int64)
         cols[R_FLUTE] = cols[R_FLUTE].astype(np.int64)
         return cls(*cols)
