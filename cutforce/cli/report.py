@@ -176,7 +176,10 @@ def error_table(cases: Sequence[CutComparison]) -> Table:
 def _refit(sweep: Path, machine: Machine, stage_file: StageFile) -> FitResult:
     """Identify the sweep again, with the model and settings the stage file records."""
     ident = stage_file.identification
-    model = str(ident.get("model", "dual"))
+    # a model chosen by validation is chosen again (the file's model is the chosen one,
+    # without the lag variant and the sweep's friction the selection fitted with)
+    validated = ident.get("selection") == "validation" or "model_reason" in ident
+    model = "auto" if validated else str(ident.get("model", "dual"))
     return identify(
         read_trace(sweep, machine), machine, model=model,
         n_masses=int(ident["n_masses"]) if model == "chain" and "n_masses" in ident else None,

@@ -36,7 +36,7 @@ import math
 import numpy as np
 
 from cutforce.identification.features import Features, find_features, phase_slope
-from cutforce.identification.frf import DEFAULT_COHERENCE_THRESHOLD, FRF, estimate_frf
+from cutforce.identification.frf import FRF
 from cutforce.identification.model import (
     MAX_DEAD_TIME,
     MAX_LAG_TIME_CONSTANT,
@@ -48,9 +48,8 @@ from cutforce.identification.problem import FitProblem
 from cutforce.identification.result import FitResult, build_result
 from cutforce.machine import Machine
 from cutforce.models.chain import chain_from_frequencies
-from cutforce.trace import Trace
 
-__all__ = ["COHERENCE_CAP", "fit_frf", "identify"]
+__all__ = ["COHERENCE_CAP", "fit_frf"]
 
 #: Coherence above which bins are weighted alike.
 COHERENCE_CAP = 0.999
@@ -224,7 +223,10 @@ def fit_frf(
         Catalog values: K_t and lead (already in the FRF's F_m), ω_cc (held fixed).
     model : {"dual", "chain", "auto"}
         Model family (see :mod:`.model`); ``auto`` takes a chain with one mass more than
-        the antiresonance/resonance pairs found in the usable band (dual for one pair).
+        the antiresonance/resonance pairs found in the usable band (dual for one pair): a
+        rule on one FRF, without validation. :func:`~.select.identify` with
+        ``model="auto"`` (and ``cutforce identify``) chooses the model by held-out
+        validation instead (:func:`~.select.identify_stage`).
     n_masses : int, optional
         Number of masses of the chain (default 3); must be 2 (or None) for ``dual``;
         ignored for ``auto``.
@@ -333,40 +335,3 @@ def start_fit(
         lag_free[spec.index("current_loop_time_constant")] = True
     p, _ = problem.solve(p, lag_free, max_nfev)
     return problem, p
-
-
-def identify(
-    trace: Trace,
-    machine: Machine,
-    *,
-    model: str = "dual",
-    n_masses: int | None = None,
-    table_index: int = 1,
-    segment_length: int | None = None,
-    coherence_threshold: float = DEFAULT_COHERENCE_THRESHOLD,
-    frequency_weighting: str = "log",
-) -> FitResult:
-    """Identify the stage from a swept-sine trace: :func:`estimate_frf`, then :func:`fit_frf`.
-
-    Parameters
-    ----------
-    trace : Trace
-        The sweep (position loop open, paper Section 5.2). ``force_true`` is never read.
-    machine : Machine
-        Catalog values.
-    model, n_masses, table_index, frequency_weighting
-        See :func:`fit_frf`.
-    segment_length, coherence_threshold
-        See :func:`~.frf.estimate_frf`.
-
-    Returns
-    -------
-    FitResult
-    """
-    frf = estimate_frf(
-        trace, machine, segment_length=segment_length, coherence_threshold=coherence_threshold
-    )
-    return fit_frf(
-        frf, machine, model=model, n_masses=n_masses, table_index=table_index,
-        frequency_weighting=frequency_weighting,
-    )

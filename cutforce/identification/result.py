@@ -126,6 +126,10 @@ class FitResult:
     covariance : ndarray or None
         Covariance of ``vector`` (statistical, from the Jacobian; NaN rows and columns for
         parameters on a bound), shape (n, n).
+    selection : str
+        How the model was chosen: ``""`` (given by the caller) or ``"validation"``
+        (:func:`~cutforce.identification.select.identify_stage`: refitting the sweep means
+        selecting again).
     """
 
     model: str
@@ -149,6 +153,7 @@ class FitResult:
     vector: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
     spec: ModelSpec | None = field(default=None, repr=False)
     covariance: np.ndarray | None = field(default=None, repr=False)
+    selection: str = ""
 
     @property
     def rigid_mass(self) -> float:

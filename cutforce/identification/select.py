@@ -52,7 +52,7 @@ import scipy.ndimage
 import scipy.signal
 
 from cutforce.identification.features import Features, find_features
-from cutforce.identification.fit import start_fit
+from cutforce.identification.fit import fit_frf, start_fit
 from cutforce.identification.frf import DEFAULT_COHERENCE_THRESHOLD, FRF, estimate_frf
 from cutforce.identification.model import ModelSpec, chain_spec, dual_spec
 from cutforce.identification.result import FitResult, build_result
@@ -75,6 +75,7 @@ __all__ = [
     "Candidate",
     "Identification",
     "excited_band",
+    "identify",
     "identify_stage",
     "lumped_values",
     "select_model",
@@ -444,7 +445,8 @@ def select_model(
     struct, dev_cov = structural(lumped, alternatives)
     total = {k: math.hypot(stat[k], struct[k]) for k in LUMPED}
     return Identification(
-        fit=fit, candidates=tuple(candidates), chosen=chosen, reason=reason, lumped=lumped,
+        fit=dataclasses.replace(fit, selection="validation"), candidates=tuple(candidates),
+        chosen=chosen, reason=reason, lumped=lumped,
         statistical=stat, structural=struct, uncertainties=total,
         lag_covariance=lag_cov + dev_cov, equivalent=equivalent, frf=frf,
         coherent_band=frf.band if coherent_band is None else coherent_band,
@@ -507,3 +509,53 @@ def identify_stage(
                        coherence_threshold=coherence_threshold)
     second = select_model(dataclasses.replace(frf, band=band), machine, coherent_band=frf.band)
     return dataclasses.replace(second, friction=friction)
+
+
+def identify(
+    trace: Trace,
+    machine: Machine,
+    *,
+    model: str = "dual",
+    n_masses: int | None = None,
+    table_index: int = 1,
+    segment_length: int | None = None,
+    coherence_threshold: float = DEFAULT_COHERENCE_THRESHOLD,
+    frequency_weighting: str = "log",
+) -> FitResult:
+    """Identify the stage from a swept-sine trace.
+
+    With ``model="auto"`` the model is chosen by held-out validation
+    (:func:`identify_stage`, what ``cutforce identify`` runs; its :class:`Identification`
+    adds the verdict and the total uncertainties); otherwise the given model is fitted
+    (:func:`~.frf.estimate_frf`, then :func:`~.fit.fit_frf`).
+
+    Parameters
+    ----------
+    trace : Trace
+        The sweep (position loop open, paper Section 5.2). ``force_true`` is never read.
+    machine : Machine
+        Catalog values.
+    model : {"dual", "chain", "auto"}
+        Model family; ``auto``: chosen by validation.
+    n_masses, table_index, frequency_weighting
+        See :func:`~.fit.fit_frf` (``auto`` chooses them itself).
+    segment_length, coherence_threshold
+        See :func:`~.frf.estimate_frf`.
+
+    Returns
+    -------
+    FitResult
+    """
+    if model == "auto":
+        if n_masses is not None:
+            raise ValueError("model='auto' chooses the number of masses itself; give"
+                             " model='chain' with n_masses instead")  # fmt: skip
+        return identify_stage(trace, machine, segment_length=segment_length,
+                              coherence_threshold=coherence_threshold).fit  # fmt: skip
+    frf = estimate_frf(
+        trace, machine, segment_length=segment_length, coherence_threshold=coherence_threshold
+    )
+    return fit_frf(
+        frf, machine, model=model, n_masses=n_masses, table_index=table_index,
+        frequency_weighting=frequency_weighting,
+    )

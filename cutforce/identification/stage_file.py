@@ -241,6 +241,8 @@ def _document(result: FitResult, source: str, extra: dict[str, Any],
         "measured_antiresonances": [float(f) for f in result.measured_antiresonances],
         "converged": result.success,
     }
+    if result.selection:
+        ident["selection"] = result.selection
     ident.update(extra)
     lines = [
         "# cutforce stage file, written by cutforce identify. [catalog] repeats the machine",
