@@ -9,7 +9,9 @@ cutting force is positive both ways). At the end of each engaged revolution the 
 boundaries move to the largest jump of the mean waveform, where one flute's engagement ends
 and the next one starts (edge forces jump there), so that each window holds one flute's cut;
 they move only when that jump is ``ALIGN_MARGIN`` times the present boundary's (entry, exit
-and width steps change the engagement), and what was learned per flute starts again.
+and width steps change the engagement), and what was learned per flute starts again. They
+hold while a chipping CUSUM runs: a chip changes the jumps, and a move would start the flute
+pattern over (blind for about 36 revolutions) before the CUSUM could decide.
 
 Features of tooth ``k`` (flute ``j = k mod z``), all in :class:`ToothRecords`:
 
