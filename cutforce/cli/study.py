@@ -37,6 +37,7 @@ from cutforce.studies import (
     identified_stage,
     resolve_preset,
     spindle_sweep_study,
+    validated_stage,
 )
 
 if TYPE_CHECKING:
@@ -461,19 +462,24 @@ def robustness_command(
 @click.option(
     "--speeds",
     callback=numbers_option("spindle speed"),
-    help="Spindle speeds [min^-1], comma-separated (default: 1000,2000,4000,7000,10000,12000).",
+    help="Spindle speeds [min^-1], comma-separated (default: the preset's cutting.spindle_speeds;"
+    " paper2016 1000,2000,4000,7000,10000,12000, a stage-family member its four).",
 )
 @click.option("--method", type=click.Choice(("kalman", "medob", "dob")), default="kalman",
               show_default=True, help="Estimator the monitors are fed by.")
-@STAGE_OPTION
+@click.option("--stage", "stage_source", type=click.Choice(["identified", "nominal"]),
+              default="identified", show_default=True,
+              help="Estimator parameters: identified from a simulated sweep as cutforce identify"
+              " does (model chosen by validation), or the preset's nominal (data-sheet) values.")
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
               help="Base random seed (each part derives its own).")
 @click.option("--scheduler", metavar="ADDRESS",
               help="Run the programs on this dask scheduler (default: a local cluster).")
 @click.option("--serial", is_flag=True, help="Run the programs one after another, without dask.")
 @click.option("--quick", is_flag=True,
-              help="A reduced run (12 000 min^-1, 8 s of normal cutting, 2 breakages, one"
-              " chatter part, 3 wear parts, serial): a smoke test, not the targets.")
+              help="A reduced run (the preset's highest speed, paper2016 12 000 min^-1; 8 s of"
+              " normal cutting, 2 breakages, one chatter part, 3 wear parts, serial): a smoke"
+              " test, not the targets.")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON record per part.")
 def monitoring_command(
     preset: str,
@@ -489,26 +495,29 @@ def monitoring_command(
     """Measure the tool monitors' targets on the virtual stage, through the user chain.
 
     Breakage, chipping, the smallest chip, false alarms on normal cutting with the
-    legitimate changes, chatter, teach-in and wear (docs/monitoring.md). The full run (six
+    legitimate changes, chatter, teach-in and wear (docs/monitoring.md). The stage is
+    identified as cutforce identify does (model chosen by validation); the overload limit
+    of each program is six times its planned peak force. The full run on paper2016 (six
     speeds, an hour of normal cutting, 777 parts) takes about five minutes on two cores.
     """
-    from cutforce.studies.monitoring import DEFAULT_MONITOR_SPEEDS, monitoring_study
+    from cutforce.studies.monitoring import monitoring_study
     from cutforce.studies.monitoring_score import format_report
 
     options: dict = {}
     if quick:
         options = {"normal_seconds": 8.0, "breakage_trials": 2, "chipping_trials": 0,
                    "chip_trials": 0, "chatter_trials": 1, "wear_parts": 3}
-        speeds = speeds or [12000.0]
         serial = serial or scheduler is None
     if serial and scheduler is not None:
         raise click.UsageError("--serial and --scheduler exclude each other")
     with fail_on_error():
         cfg = resolve_preset(preset)
-        stage = identified_stage(cfg, seed=seed) if stage_source == "identified" else None
+        if quick and not speeds:
+            speeds = [max(cfg.cutting.spindle_speeds)]
+        stage = validated_stage(cfg, seed=seed) if stage_source == "identified" else None
         with TraceProgress(Console(stderr=True), "monitoring study") as progress:
             result = monitoring_study(
-                cfg, DEFAULT_MONITOR_SPEEDS if speeds is None else speeds, stage=stage,
+                cfg, speeds, stage=stage,
                 method=method, seed=seed, scheduler=scheduler, serial=serial,
                 progress=progress, **options,
             )  # fmt: skip

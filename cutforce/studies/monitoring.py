@@ -7,7 +7,9 @@ Per spindle speed and program, one task (:func:`run_program`, picklable for
 2. parts of the program, each simulated on the virtual stage, estimated from the logged
    signals only (``trace.without_truth()``, the identified stage, that friction map);
 3. the monitors on each estimate and the logged table position — nothing else: spindle
-   speed, flute count and force limit are the machinist's process data. The first
+   speed, flute count and force limit are the machinist's process data (the limit is
+   :func:`planned_force_limit` of the program: from the planned cut, handbook
+   coefficients, never the simulated force). The first
    ``TEACH_PARTS`` good parts of a program are monitored without a reference (first-part
    mode) and taught; the later parts are monitored against that reference.
 
@@ -32,6 +34,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from cutforce.batch import map_tasks
 from cutforce.estimation import DEFAULT_DESIGN, EstimatorDesign, EstimatorSettings
@@ -48,6 +51,7 @@ from cutforce.monitoring import (
 )
 from cutforce.observers import make_observer
 from cutforce.simulation import StageConfig, catalog_machine, simulate
+from cutforce.simulation.milling import MillingConditions, feed_force_series
 from cutforce.simulation.process import ProcessPlan, ToolEvent, ToolMode, Wear
 from cutforce.simulation.scenarios import scenario_plan
 from cutforce.stage import StageParameters
@@ -55,15 +59,27 @@ from cutforce.studies.common import DISCARD_RUNS, IDLE_RUNS, resolve_preset, res
 
 __all__ = [
     "DEFAULT_MONITOR_SPEEDS",
+    "FORCE_LIMIT_RATIO",
+    "HANDBOOK_COEFFICIENTS",
     "TEACH_PARTS",
     "PartRecord",
     "PartSpec",
     "ProgramTask",
     "monitoring_study",
+    "planned_force_limit",
+    "planned_peak_force",
     "run_program",
 ]
 
+#: paper2016's speeds (its ``cutting.spindle_speeds``); the study's default is the preset's own.
 DEFAULT_MONITOR_SPEEDS: tuple[float, ...] = (1000.0, 2000.0, 4000.0, 7000.0, 10000.0, 12000.0)
+#: The overload limit of a program over its planned peak feed force (paper2016's 60 N is
+#: six times the 10.1 N its slot plans, rounded down to two significant digits).
+FORCE_LIMIT_RATIO = 6.0
+#: Cutting coefficients the machinist plans with: aluminium, handbook values (Altintas; the
+#: paper2016 preset's). A stage-family member's workpiece differs from them by up to ±20 %.
+HANDBOOK_COEFFICIENTS: dict[str, float] = {"Ktc": 796e6, "Krc": 168e6, "Kte": 27.7e3,
+                                           "Kre": 30.8e3}  # fmt: skip
 #: Good parts taught per program before the others are monitored against them.
 TEACH_PARTS = 3
 #: Tool events happen this many revolutions or more into full engagement, and this many
@@ -152,6 +168,8 @@ class PartRecord:
     warnings : tuple of str
     feed_per_tooth : float
         [m].
+    force_limit : float
+        The overload limit the program was monitored with [N] (:func:`planned_force_limit`).
     """
 
     program: str
@@ -166,6 +184,7 @@ class PartRecord:
     events: tuple[MonitorEvent, ...]
     warnings: tuple[str, ...]
     feed_per_tooth: float
+    force_limit: float = math.nan
 
     @property
     def revolution(self) -> float:
@@ -177,6 +196,68 @@ class PartRecord:
         out = dataclasses.asdict(self)
         out["events"] = [e.to_dict() for e in self.events]
         return out
+
+
+def planned_peak_force(config: StageConfig, plan: ProcessPlan) -> float:
+    """Largest feed force [N] the program's cut plans, at full engagement (either direction).
+
+    What a machinist (or the CAM system) computes from the program: the tool (flutes,
+    diameter, helix), the feed per tooth and each block's depth and immersion, with
+    :data:`HANDBOOK_COEFFICIENTS` and no runout. Nothing of a simulated run is read.
+
+    Parameters
+    ----------
+    config : StageConfig
+        The preset's cutting table (tool and feed; its coefficients are not used).
+    plan : ProcessPlan
+        The program (its ``cutting`` overrides apply).
+
+    Returns
+    -------
+    float
+        max |feed force| over a tooth period, the blocks and both feed directions [N].
+    """
+    c = {**config.cutting.model_dump(), **plan.cutting}
+    phi = np.linspace(0.0, 2.0 * math.pi / c["flutes"], 512, endpoint=False)
+    centre = np.full_like(phi, 0.5 * c["diameter"])  # full engagement of a long block
+    peak = 0.0
+    for block in plan.blocks:
+        for direction in (1, -1):
+            start, stop = block.engagement(c["diameter"], direction)
+            tool = MillingConditions(
+                flutes=int(c["flutes"]), diameter=c["diameter"],
+                helix_angle=math.radians(c["helix_angle"]), axial_depth=block.axial_depth,
+                feed_per_tooth=c["feed_per_tooth"], start_angle=start, exit_angle=stop,
+                n_axial=int(c["n_axial"]), **HANDBOOK_COEFFICIENTS,
+            )  # fmt: skip
+            force: NDArray = feed_force_series(phi, centre, 2.0 * c["diameter"], tool)
+            peak = max(peak, float(np.max(np.abs(force))))
+    return peak
+
+
+def planned_force_limit(config: StageConfig, plan: ProcessPlan,
+                        ratio: float = FORCE_LIMIT_RATIO) -> float:  # fmt: skip
+    """Overload limit of a program [N]: ``ratio`` × its planned peak, two significant digits.
+
+    Rounded down (a machinist's round number): paper2016's slot plans 10.1 N, its limit is
+    60 N.
+
+    Parameters
+    ----------
+    config : StageConfig
+    plan : ProcessPlan
+        The program's nominal cut (:func:`planned_peak_force`).
+    ratio : float
+
+    Returns
+    -------
+    float
+    """
+    raw = ratio * planned_peak_force(config, plan)
+    if not raw > 0:
+        raise ValueError(f"program {plan.name!r} plans no cutting force")
+    scale = 10.0 ** (math.floor(math.log10(raw)) - 1)
+    return float(math.floor(raw / scale * (1 + 1e-12)) * scale)
 
 
 def _seed(*parts: float) -> int:
@@ -242,7 +323,7 @@ def run_program(task: ProgramTask) -> list[PartRecord]:
             cutting_time=float(sum(b - a for a, b in extra["contact_windows"])),
             truth_events=tuple(extra["events"]), chatter=extra.get("chatter"),
             events=result.events, warnings=refused + result.warnings,
-            feed_per_tooth=float(extra["feed_per_tooth"]),
+            feed_per_tooth=float(extra["feed_per_tooth"]), force_limit=task.force_limit,
         ))  # fmt: skip
     return records
 
@@ -303,6 +384,9 @@ def build_tasks(
               "monitor": monitor}  # fmt: skip
     tasks = []
     for speed in speeds:
+        # one limit for the programs of the preset's cut: the straight slot's plan
+        limit = planned_force_limit(config, scenario_plan(config, "straight", speed,
+                                                          {"duration": duration}))  # fmt: skip
         for name, params in LEGITIMATE:
             scenario = "straight" if name == "tool-mode" else name
             plan = scenario_plan(config, scenario, speed, {"duration": duration, **params})
@@ -322,7 +406,7 @@ def build_tasks(
                     _seed(seed, speed, 93)))  # fmt: skip
             task_seed = _seed(seed, speed, len(tasks))
             tasks.append(ProgramTask(**common, spindle_speed=speed, flutes=z,
-                                     force_limit=60.0, program=label, idle_plan=plan,
+                                     force_limit=limit, program=label, idle_plan=plan,
                                      parts=tuple(parts), seed=task_seed))  # fmt: skip
         # tool events: their own straight program (the trajectory fits the event margins)
         dur = _event_duration(speed)
@@ -332,7 +416,7 @@ def build_tasks(
             events += _event_plans(config, speed, dur, "chipping", [frac * fz] * chip_trials, rng)
         if events:
             base = scenario_plan(config, "straight", speed, {"duration": dur})
-            tasks.append(ProgramTask(**common, spindle_speed=speed, flutes=z, force_limit=60.0,
+            tasks.append(ProgramTask(**common, spindle_speed=speed, flutes=z, force_limit=limit,
                                      program="tool events", idle_plan=base, parts=tuple(events),
                                      seed=_seed(seed, speed, 77)))  # fmt: skip
         # chatter: a 4-flute slot above and below the analytic limit
@@ -344,7 +428,8 @@ def build_tasks(
                      for k in range(chatter_trials)]  # fmt: skip
             parts += [PartSpec("stable", quiet, _seed(seed, speed, 60 + k))
                       for k in range(chatter_trials)]  # fmt: skip
-            tasks.append(ProgramTask(**common, spindle_speed=speed, flutes=4, force_limit=2000.0,
+            tasks.append(ProgramTask(**common, spindle_speed=speed, flutes=4,
+                                     force_limit=planned_force_limit(config, loud),
                                      program="chatter", idle_plan=loud, parts=tuple(parts),
                                      seed=_seed(seed, speed, 88)))  # fmt: skip
     if wear_parts:
@@ -357,8 +442,9 @@ def build_tasks(
         parts = [PartSpec("wear", dataclasses.replace(plan, wear=dataclasses.replace(
             w0, cut_length=k * step * per_part)), _seed(seed, 99, k), k < TEACH_PARTS)
             for k in range(TEACH_PARTS + wear_parts)]  # fmt: skip
-        tasks.append(ProgramTask(**common, spindle_speed=speed, flutes=z, force_limit=60.0,
-                                 program="wear", idle_plan=plan, parts=tuple(parts),
+        tasks.append(ProgramTask(**common, spindle_speed=speed, flutes=z,
+                                 force_limit=planned_force_limit(config, plan), program="wear",
+                                 idle_plan=plan, parts=tuple(parts),
                                  seed=_seed(seed, 99)))  # fmt: skip
     return tasks
 
@@ -392,7 +478,7 @@ class MonitoringStudyResult:
 
 def monitoring_study(
     preset: StageConfig | str = "paper2016",
-    spindle_speeds: Sequence[float] = DEFAULT_MONITOR_SPEEDS,
+    spindle_speeds: Sequence[float] | None = None,
     *,
     stage: StageParameters | None = None,
     method: str = "kalman",
@@ -415,11 +501,14 @@ def monitoring_study(
     ----------
     preset : StageConfig or str
         Simulator preset.
-    spindle_speeds : sequence of float
-        [min⁻¹].
+    spindle_speeds : sequence of float, optional
+        [min⁻¹]; default the preset's ``cutting.spindle_speeds`` (paper2016:
+        :data:`DEFAULT_MONITOR_SPEEDS`; a stage-family member: tooth pass at 0.35, 0.8, 1.0
+        and 1.4 × its first resonance).
     stage : StageParameters, optional
         What the estimator knows; default the preset's nominal stage (the command line
-        identifies it from a simulated sweep first).
+        identifies it from a simulated sweep first,
+        :func:`~cutforce.studies.common.validated_stage`).
     method : str
         Estimator (``kalman`` by default: the project's most accurate).
     design : EstimatorDesign
@@ -451,6 +540,8 @@ def monitoring_study(
     t0 = time.perf_counter()
     cfg = resolve_preset(preset)
     stage = resolve_stage(cfg, stage)
+    if spindle_speeds is None:
+        spindle_speeds = cfg.cutting.spindle_speeds
     speeds = tuple(float(s) for s in spindle_speeds)
     if not speeds or any(not (s > 0 and math.isfinite(s)) for s in speeds):
         raise ValueError(f"spindle speeds must be positive [min^-1], got {list(spindle_speeds)}")
