@@ -12,7 +12,7 @@ import pytest
 
 from cutforce.simulation import load_preset
 from cutforce.simulation.scenarios import scenario_plan
-from cutforce.studies.common import validated_stage
+from cutforce.studies.common import identified_stage
 from cutforce.studies.monitoring import monitoring_study, planned_force_limit
 from cutforce.studies.monitoring_score import (
     breakage_table,
@@ -28,7 +28,7 @@ MEMBER = "family-0-1"
 def study():
     config = load_preset(MEMBER)
     return monitoring_study(
-        config, [max(config.cutting.spindle_speeds)], stage=validated_stage(config),
+        config, [max(config.cutting.spindle_speeds)], stage=identified_stage(config),
         normal_seconds=8.0, breakage_trials=2, chipping_trials=0, chip_trials=0,
         chatter_trials=1, wear_parts=0, seed=0, serial=True,
     )  # fmt: skip

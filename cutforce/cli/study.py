@@ -37,7 +37,6 @@ from cutforce.studies import (
     identified_stage,
     resolve_preset,
     spindle_sweep_study,
-    validated_stage,
 )
 
 if TYPE_CHECKING:
@@ -167,8 +166,8 @@ STAGE_OPTION = click.option(
     type=click.Choice(["identified", "nominal"]),
     default="identified",
     show_default=True,
-    help="Estimator parameters: identified from a simulated sweep (auto model), or the"
-    " preset's nominal (data-sheet) values.",
+    help="Estimator parameters: identified from a simulated sweep as cutforce identify does"
+    " (model chosen by validation), or the preset's nominal (data-sheet) values.",
 )
 
 
@@ -467,10 +466,7 @@ def robustness_command(
 )
 @click.option("--method", type=click.Choice(("kalman", "medob", "dob")), default="kalman",
               show_default=True, help="Estimator the monitors are fed by.")
-@click.option("--stage", "stage_source", type=click.Choice(["identified", "nominal"]),
-              default="identified", show_default=True,
-              help="Estimator parameters: identified from a simulated sweep as cutforce identify"
-              " does (model chosen by validation), or the preset's nominal (data-sheet) values.")
+@STAGE_OPTION
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True,
               help="Base random seed (each part derives its own).")
 @click.option("--scheduler", metavar="ADDRESS",
@@ -514,7 +510,7 @@ def monitoring_command(
         cfg = resolve_preset(preset)
         if quick and not speeds:
             speeds = [max(cfg.cutting.spindle_speeds)]
-        stage = validated_stage(cfg, seed=seed) if stage_source == "identified" else None
+        stage = identified_stage(cfg, seed=seed) if stage_source == "identified" else None
         with TraceProgress(Console(stderr=True), "monitoring study") as progress:
             result = monitoring_study(
                 cfg, speeds, stage=stage,

@@ -9,9 +9,7 @@ cutting force is positive both ways). At the end of each engaged revolution the 
 boundaries move to the largest jump of the mean waveform, where one flute's engagement ends
 and the next one starts (edge forces jump there), so that each window holds one flute's cut;
 they move only when that jump is ``ALIGN_MARGIN`` times the present boundary's (entry, exit
-and width steps change the engagement), and what was learned per flute starts again. They
-hold while a chipping CUSUM runs: a chip changes the jumps, and a move would start the flute
-pattern over (blind for about 36 revolutions) before the CUSUM could decide.
+and width steps change the engagement), and what was learned per flute starts again.
 
 Features of tooth ``k`` (flute ``j = k mod z``), all in :class:`ToothRecords`:
 
@@ -278,7 +276,7 @@ class ToothRecords:
 
     @classmethod
     def from_array(cls, rows: NDArray) -> ToothRecords:
-        """Columns of the kernel's record rows (views of ``rows``, which the caller hands over)."""
+        """Columns of the kernel's record rows (one transposed copy, not one per column)."""
         cols = list(np.ascontiguousarray(rows.T))
         cols[R_FLAGS] = cols[R_FLAGS].astype(np.int64)
         cols[R_FLUTE] = cols[R_FLUTE].astype(np.int64)

@@ -254,13 +254,10 @@ def close_tooth(
         return n_rec + 1, n_ev
     s[S_ENG] += 1.0
     row[R_FLAGS] = FLAG_STEADY + FLAG_ENGAGED
-    # while a chipping CUSUM runs the boundaries hold: a move starts the flute pattern over,
-    # and a chip changes the jumps it is placed by (at 7000-12 000 min^-1 it moved 15 times
-    # between a chip and its alarm in the study's 42 f_z/3 chips there)
-    running = False
-    for q in range(z):
-        running = running or flute[q, F_CUSUM] > 0.0
-    if j == z - 1 and s[S_ENG] >= 2 * z and not running:
+    # (holding the boundaries while a chipping CUSUM runs found 3 more of 84 f_z/3 chips
+    # within 40 revolutions, but at a slot's exit, where the flutes' shares move on their
+    # own, it kept windows the engagement had left and raised a false breakage alarm)
+    if j == z - 1 and s[S_ENG] >= 2 * z:
         # keep the tooth boundary where one flute's cut ends and the next one's begins (the
         # template's largest jump); the engagement changes on entry, exit and width steps
         shift = align(wave, z, m)

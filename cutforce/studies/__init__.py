@@ -24,7 +24,6 @@ from cutforce.studies.common import (
     resolve_preset,
     resolve_stage,
     run_seed,
-    validated_stage,
 )
 from cutforce.studies.spindle_sweep import (
     DEFAULT_SPINDLE_SPEEDS,
@@ -52,5 +51,4 @@ __all__ = [
     "run_seed",
     "sine_phasor",
     "spindle_sweep_study",
-    "validated_stage",
 ]

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 from cutforce.estimation import DISCARD_RUNS
 from cutforce.identification import identify
-from cutforce.identification.select import identify_stage
 from cutforce.simulation import StageConfig, catalog_machine, load_preset, nominal_stage, simulate
 from cutforce.stage import StageParameters
 
@@ -23,7 +22,6 @@ __all__ = [
     "resolve_preset",
     "resolve_stage",
     "run_seed",
-    "validated_stage",
 ]
 
 IDLE_RUNS = 5
@@ -58,6 +56,9 @@ def identified_stage(
 ) -> StageParameters:
     """Identify the stage as a user would: simulate a sweep, fit it with the catalog data.
 
+    With ``model="auto"`` (the default) the model is chosen by held-out validation, as
+    ``cutforce identify`` does (:func:`~cutforce.identification.select.identify_stage`).
+
     Parameters
     ----------
     config : StageConfig
@@ -74,32 +75,6 @@ def identified_stage(
     """
     sweep = simulate(config, "sweep", seed=seed).without_truth()
     return identify(sweep, catalog_machine(config), model=model, n_masses=n_masses).to_stage()
-
-
-def validated_stage(config: StageConfig, seed: int = 0) -> StageParameters:
-    """Identify the stage as ``cutforce identify`` does: the model chosen by validation.
-
-    A simulated sweep, then :func:`~cutforce.identification.select.identify_stage` (the
-    candidates fitted and the one with the lowest error on held-out frequency bins kept,
-    the sweep's friction taken out first) with the catalog data only. On stages nobody
-    tuned the rule-based :func:`identified_stage` can split the inertia wrongly (stage
-    family member ``family-0-3``: J_r 5× too small, M_t 4× too large), the validated
-    selection is what the robustness study measured over the family.
-
-    Parameters
-    ----------
-    config : StageConfig
-        Simulator preset; only its sweep scenario and catalog values are used.
-    seed : int
-        Seed of the simulated sweep.
-
-    Returns
-    -------
-    StageParameters
-        The chosen model's parameters (``source`` names it).
-    """
-    sweep = simulate(config, "sweep", seed=seed).without_truth()
-    return identify_stage(sweep, catalog_machine(config)).to_stage()
 
 
 def run_seed(base_seed: int, spindle_speed: float, run: int) -> int:

@@ -508,7 +508,8 @@ def monitoring_study(
     stage : StageParameters, optional
         What the estimator knows; default the preset's nominal stage (the command line
         identifies it from a simulated sweep first,
-        :func:`~cutforce.studies.common.validated_stage`).
+        :func:`~cutforce.studies.common.identified_stage`: the model chosen by
+        validation, as ``cutforce identify`` does).
     method : str
         Estimator (``kalman`` by default: the project's most accurate).
     design : EstimatorDesign
