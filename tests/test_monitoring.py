@@ -421,6 +421,37 @@ def _one_tooth_dips(times: list[float], flute: int = 1, left: float = 0.3):
     return amplitude
 
 
+def test_a_dip_while_the_load_falls_slowly_is_not_a_breakage() -> None:
+    # a slot's exit: the load falls by about 1 % per revolution (under the 4-revolution load
+    # gate's 10 %) while the estimate loses 70 % of one flute's cut for two revolutions (the
+    # study's one false alarm on paper2016, 0.14 s before the tool left the block, looked
+    # like this); the load 16 revolutions back is 30 % higher, so breakage is not judged
+    revolution = 60.0 / SPEED
+    tooth = revolution / 2
+    t_fall, rate, t_dip = 2.0, 0.012, 2.3
+
+    def amplitude(t):
+        level = np.clip(1.0 - rate * (t - t_fall) / revolution, 0.3, 1.0)
+        a = np.repeat(level[:, None], 2, axis=1)
+        k = math.ceil(t_dip / tooth)
+        k += (k - 1) % 2  # a tooth of flute 1, and its next one
+        for kk in (k, k + 2):
+            a[(t >= kk * tooth) & (t < (kk + 1) * tooth), 1] *= 0.3
+        return a
+
+    mon = ToolMonitor(ProcessInfo(SPEED, 2), DT, keep_teeth=True)
+    mon.process(synthetic(2.6, amplitude=amplitude, noise=1.5, seed=3))
+    result = mon.finish()
+    teeth = result.teeth
+    near = (teeth.start > t_dip - tooth) & (teeth.start < t_dip + 3 * tooth) & (teeth.flute == 1)
+    assert np.any(teeth.z[near] < -DEFAULT_CONFIG.breakage_sigma)  # it looks like a breakage
+    assert [e for e in result.events if e.kind == "breakage"] == []
+    # the same two revolutions in steady cutting are one (the flute's next tooth confirms)
+    steady = run(synthetic(2.6, amplitude=lambda t: amplitude(t) / np.clip(
+        1.0 - rate * (t - t_fall) / revolution, 0.3, 1.0)[:, None], noise=1.5, seed=3))
+    assert [e.kind for e in steady][:1] == ["breakage"], steady
+
+
 def test_a_flute_that_recovers_on_its_next_tooth_is_not_broken() -> None:
     # one-tooth losses of 70 % at 5.5-8 noise levels: the single-tooth statistic passes the
     # breakage threshold, but the flute cuts again a revolution later; a broken flute would

@@ -96,8 +96,20 @@ def test_bandwidth_has_one_record_per_method_and_frequency(bandwidth):
     assert bandwidth.methods == ("dob", "medob", "kalman")
     assert len(bandwidth.records) == 3 * len(BANDWIDTH_FREQUENCIES)
     np.testing.assert_allclose(bandwidth.frequencies, BANDWIDTH_FREQUENCIES)
-    assert bandwidth.lag_compensation is False  # ideal has no lags
+    # ideal has no lags: its nominal stage knows none; the validated identification fits an
+    # extra lag and dead times to every sweep and finds them below a microsecond here (a
+    # fiftieth of a sample), so the compensation the study then switches on changes nothing
+    # the MEDOB test below could see
+    if "identified" not in bandwidth.stage_source:
+        assert bandwidth.lag_compensation is False
     assert all(r.applied_amplitude == pytest.approx(10.0, rel=1e-6) for r in bandwidth.records)
+
+
+def test_the_identified_lags_of_ideal_are_below_a_microsecond() -> None:
+    stage = identified_stage(load_preset("ideal"), seed=0)
+    lags = [1.0 / stage.omega_cc, 1.0 / stage.omega_comp, stage.motor_dead_time,
+            stage.table_dead_time]  # fmt: skip
+    assert max(lags) < 1e-6, lags
 
 
 def test_medob_follows_its_design_response_from_10_to_1000_hz(bandwidth):

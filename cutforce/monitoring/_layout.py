@@ -16,8 +16,8 @@ N_PAR = 20
  S_CHAIN, S_ENG, S_NOISE, S_NOISE_N, S_RVAR, S_RVAR_N, S_PREV_G, S_PREV_P, S_PREV_OK,
  S_OKRUN, S_LATCH, S_D_T, S_LAST_X, S_LAST_T, S_TPL_N, S_ALIGNED, S_TRMS, S_DIR,
  S_RUN, S_LAST_BAD, S_DVAR, S_DVAR_N, S_PTR, S_DPTR, S_PAT_N, S_YVAR, S_YVAR_N, S_NEG_N,
- S_REV_T, S_SETTLED, S_SKIP, S_LOAD) = range(42)  # fmt: skip
-N_STATE = 42
+ S_REV_T, S_SETTLED, S_SKIP, S_LOAD, S_LOAD_LONG, S_HIST_N) = range(44)  # fmt: skip
+N_STATE = 44
 
 # -- per-flute state --------------------------------------------------------------------------
 (F_P, F_G, F_U, F_CUSUM, F_CUSUM_T, F_COUNT, F_FEED, F_REV, F_Z1, F_D1, F_T1, F_R2,
@@ -44,6 +44,10 @@ KIND_BREAKAGE, KIND_CHIPPING = 1.0, 2.0
 LOAD_REVOLUTIONS = 4
 #: ... and revolutions of steady load before it does (the pattern settles after a change).
 SETTLE_REVOLUTIONS = 32
+#: Breakage is judged only while the load also held within twice ``breakage_load`` over this
+#: many revolutions: a cut's exit or entry builds up over many revolutions, each of them
+#: changing the load by less than the short test sees, while the flutes' shares move.
+LONG_LOAD_REVOLUTIONS = 16
 #: A new tooth boundary must jump this much more than the present one before windows move.
 ALIGN_MARGIN = 2.0
 #: Revolutions whose tooth-period sums, averaged, are the breakage statistic's reference.

@@ -37,6 +37,7 @@ from cutforce.monitoring._layout import (
     KIND_BREAKAGE,
     KIND_CHIPPING,
     LOAD_REVOLUTIONS,
+    LONG_LOAD_REVOLUTIONS,
     MIN_SHARE,
     P_A_D,
     P_A_N,
@@ -62,10 +63,12 @@ from cutforce.monitoring._layout import (
     S_DVAR,
     S_DVAR_N,
     S_ENG,
+    S_HIST_N,
     S_LAST_BAD,
     S_LAST_T,
     S_LATCH,
     S_LOAD,
+    S_LOAD_LONG,
     S_N,
     S_NEG_N,
     S_PAT_N,
@@ -120,6 +123,20 @@ def latch(par: NDArray, s: NDArray, flute: NDArray) -> None:
     flute[:, F_PEND] = 0.0
 
 
+@numba.njit(cache=True, error_model="numpy", _nrt=False)
+def load_holds(par: NDArray, s: NDArray) -> bool:
+    """Whether breakage may be judged: the load held over the short and the long span.
+
+    The template's RMS moved by at most ``breakage_load`` over ``LOAD_REVOLUTIONS`` and by
+    at most twice that over ``LONG_LOAD_REVOLUTIONS``: on a slot's exit the flutes' shares
+    move while the load falls by a few per cent per revolution (the study's one false alarm
+    on paper2016 came 0.14 s before the tool left the block, the load 27 % below its value
+    16 revolutions before; in steady cutting that change stays below 10 %, at the detected
+    breakages and chips too).
+    """
+    return s[S_LOAD] <= par[P_BLOAD] and s[S_LOAD_LONG] <= 2.0 * par[P_BLOAD]
+
+
 @numba.njit(cache=True, error_model="numpy")
 def chipping_revolution(
     par: NDArray, s: NDArray, flute: NDArray, trms: float, n_ev: int, ev: NDArray,
@@ -148,7 +165,7 @@ def chipping_revolution(
     # broken flute of two leaves a half): as a cut fades out the gains are mostly noise
     if (mean > MIN_SHARE and s[S_PAT_N] >= par[P_WARM] / z and s[S_ENG] > par[P_WARM]
             and s[S_LATCH] <= 0.0 and s[S_YVAR_N] >= par[P_WARM]
-            and s[S_LOAD] <= par[P_BLOAD]):  # fmt: skip
+            and load_holds(par, s)):  # fmt: skip
         sigma = math.sqrt(s[S_YVAR]) / (trms * mean)
         for c in range(z):
             prev = (c - 1) % z
@@ -176,11 +193,20 @@ def chipping_revolution(
                 e_row[E_SOURCE] = SOURCE_PATTERN
                 latch(par, s, flute)
                 return n_ev + 1
-    k_hist = int(s[S_PAT_N]) % history.shape[0]
+    # history: the template RMS of the last LOAD_REVOLUTIONS revolutions since the windows
+    # last moved, then a ring of the last LONG_LOAD_REVOLUTIONS engaged ones (a move rolls
+    # the template, its RMS stays)
+    k_hist = int(s[S_PAT_N]) % LOAD_REVOLUTIONS
     old = history[k_hist]  # the template RMS LOAD_REVOLUTIONS ago
     history[k_hist] = trms
-    full = s[S_PAT_N] >= history.shape[0]
+    full = s[S_PAT_N] >= LOAD_REVOLUTIONS
     s[S_LOAD] = abs(trms - old) / trms if full else math.inf
+    k_long = LOAD_REVOLUTIONS + int(s[S_HIST_N]) % LONG_LOAD_REVOLUTIONS
+    oldest = history[k_long]  # ... and LONG_LOAD_REVOLUTIONS ago
+    history[k_long] = trms
+    s[S_HIST_N] += 1.0
+    s[S_LOAD_LONG] = (abs(trms - oldest) / trms if s[S_HIST_N] > LONG_LOAD_REVOLUTIONS
+                      else math.inf)  # fmt: skip
     steady = full and s[S_LOAD] <= par[P_LOAD]
     # after a load change the pattern settles before it is judged (it followed with a lag)
     s[S_SETTLED] = s[S_SETTLED] + 1.0 if steady else 0.0
@@ -305,7 +331,7 @@ def breakage_step(
     d = e - ago(e_ring, dptr, tooth / step)
     learned = s[S_DVAR_N] >= 2.0 * par[P_WARM] * tooth / step  # two warm-ups of D values
     var = s[S_DVAR]
-    if learned and s[S_ENG] > par[P_WARM] and s[S_LATCH] <= 0.0 and s[S_LOAD] <= par[P_BLOAD]:
+    if learned and s[S_ENG] > par[P_WARM] and s[S_LATCH] <= 0.0 and load_holds(par, s):
         if d * d > 9.0 * var and d < 0.0:  # a deficit: where it began
             if math.isnan(s[S_D_T]):
                 s[S_D_T] = t

@@ -44,11 +44,15 @@ deciding tooth.
 Breakage
 --------
 Breakage is judged while the load holds (the template's RMS within ``breakage_load`` over
-the last four revolutions: a breakage barely moves it, while on entry, exit and steps each
-flute's share moves on its own), and each test only where it has the power to see a broken
-flute (the loss of the flute's usual cut would cross its threshold; below that only noise
-could). By the tooth's gain, at the end of each armed tooth: ``z_k < −breakage_sigma`` and
-``r_k < −breakage_drop·p_j·λ_k`` (the tooth lost most of the cut it should have made), or the
+the last four revolutions and within twice that over the last sixteen: a breakage barely
+moves it, while on entry, exit and steps each flute's share moves on its own; a slot's exit
+takes the load down by a few per cent per revolution, which only the longer span sees — the
+study's false alarms there came with the load 27 % below its value 16 revolutions before,
+steady cutting and the detected breakages stayed below 10 %), and each test only where it
+has the power to see a broken flute (the loss of the flute's usual cut would cross its
+threshold; below that only noise could). By the tooth's gain, at the end of each armed
+tooth: ``z_k < −breakage_sigma`` and ``r_k < −breakage_drop·p_j·λ_k`` (the tooth lost most
+of the cut it should have made), or the
 same over the flute's last two teeth, ``(z_k + z_{k−z})/√2`` and the mean loss — a breakage
 stays, noise does not; ``σ_r`` learns each residual a revolution late, so that the broken
 flute's first residual is not in the noise level its second one is judged by. The gains see
@@ -106,6 +110,7 @@ from cutforce.monitoring._layout import (
     F_R2,
     F_Z1,
     LOAD_REVOLUTIONS,
+    LONG_LOAD_REVOLUTIONS,
     N_EV,
     N_FLUTE,
     N_PAR,
@@ -144,6 +149,7 @@ from cutforce.monitoring._layout import (
     S_LAST_T,
     S_LAST_X,
     S_LOAD,
+    S_LOAD_LONG,
     S_N,
     S_PTR,
     S_RUN,
@@ -351,13 +357,14 @@ class ToothMonitor:
         self._s[S_BIN] = -1.0
         self._s[S_D_T] = math.nan
         self._s[S_LOAD] = math.inf
+        self._s[S_LOAD_LONG] = math.inf
         self._s[S_PTR] = -1.0
         self._s[S_DPTR] = -1.0
         self._wave = np.zeros((z + 2, m))
         self._flute = np.zeros((z, N_FLUTE))
         self._flute[:, F_Z1] = math.nan
         self._flute[:, F_R2] = math.nan
-        self._history = np.zeros(LOAD_REVOLUTIONS)
+        self._history = np.zeros(LOAD_REVOLUTIONS + LONG_LOAD_REVOLUTIONS)
         self._run_ring = np.zeros(self._ring_len)
         self._q_ring = np.zeros(self._dec_len)
         self._e_ring = np.zeros(self._dec_len)

@@ -47,7 +47,6 @@ from cutforce.monitoring._layout import (
     P_A_P,
     P_A_T,
     P_BETA,
-    P_BLOAD,
     P_ENG,
     P_KB,
     P_M,
@@ -74,7 +73,6 @@ from cutforce.monitoring._layout import (
     S_LAST_T,
     S_LAST_X,
     S_LATCH,
-    S_LOAD,
     S_NOISE,
     S_NOISE_N,
     S_OKRUN,
@@ -101,6 +99,7 @@ from cutforce.monitoring.detectors import (
     chipping_revolution,
     latch,
     learn_variance,
+    load_holds,
 )  # fmt: skip
 
 
@@ -279,7 +278,7 @@ def close_tooth(
     flute[j, F_G] = gain
     if j == 0:
         s[S_REV_T] = s[S_T_START]
-    if s[S_ENG] > warm and s[S_LATCH] <= 0.0 and s[S_LOAD] <= par[P_BLOAD]:
+    if s[S_ENG] > warm and s[S_LATCH] <= 0.0 and load_holds(par, s):
         row[R_FLAGS] += FLAG_ARMED
         # breakage seen by the tooth's gain: most of the cut it should have made is missing;
         # judged only where the loss of its usual cut would pass the threshold (below, the
