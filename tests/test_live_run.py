@@ -363,12 +363,14 @@ def test_the_page_loads_updates_shows_the_alarm_in_time_and_survives_a_reload(de
 
 def test_a_breaking_flute_is_an_alarm_on_the_page_within_half_a_second(demo, tmp_path):
     """The real tool monitors on the replayed cut: the page lists the breakage in time."""
-    live = Running(settings(demo, f"replay:{demo['files'].cut}",
-                            monitors=tool_monitors(ProcessInfo(7000.0, 2)),
-                            kinds=("breakage", "chipping", "chatter")))
     broke = demo["files"].breakage_time
-    try:
-        with chromium_page() as (page, errors):
+    # the browser starts first: the replay runs at 1x from the command's start, and a loaded
+    # machine can take seconds to launch Chromium (the page must see the cut before the break)
+    with chromium_page() as (page, errors):
+        live = Running(settings(demo, f"replay:{demo['files'].cut}",
+                                monitors=tool_monitors(ProcessInfo(7000.0, 2)),
+                                kinds=("breakage", "chipping", "chatter")))
+        try:
             page.goto(live.run.url)
             page.wait_for_function("window.cutforce.updates > 5")
             assert live.run.pipeline.newest_time < broke, "the page came too late to watch"
@@ -396,8 +398,8 @@ def test_a_breaking_flute_is_an_alarm_on_the_page_within_half_a_second(demo, tmp
             assert target.stat().st_size > 20_000
             if os.environ.get("CUTFORCE_DOCS_SCREENSHOT") == "1":  # docs/live.png, on request
                 shutil.copyfile(target, DOCS / "live.png")
-    finally:
-        live.stop()
+        finally:
+            live.stop()
     assert [e["kind"] for e in live.run.pipeline.alarms.events] == ["breakage"]
 
 
