@@ -77,6 +77,37 @@ def test_sweep_current_equals_the_linear_loop_model(preset: str) -> None:
     np.testing.assert_allclose(logged[:n], predicted[:n, 0], atol=1e-9 * scale)
 
 
+@pytest.mark.parametrize("frequency", [10.0, 18.4, 100.0, 600.0])
+def test_closed_loop_response_is_the_loops_steady_state(frequency: float) -> None:
+    # family-0-11 (poles at z = 1 and 0.9993): a transfer-function form (scipy's dlti)
+    # returned up to 10^4 A per m/s here, which set its sweep 100x too small
+    model = loop_model(load_preset("family-0-11"), sweep=True)
+    tc = model.control_period
+    n_period = round(1.0 / (frequency * tc))  # a whole number of ticks per period
+    f = 1.0 / (n_period * tc)
+    k = np.arange(60_000 // n_period * n_period)
+    u = np.exp(2j * np.pi * f * k * tc)
+    _, y_re, _ = scipy.signal.dlsim((*model.closed_loop(), tc), u.real)
+    _, y_im, _ = scipy.signal.dlsim((*model.closed_loop(), tc), u.imag)
+    tail = slice(k.size - 10 * n_period, k.size)  # after the slowest transient (1/e in 0.3 s)
+    y = y_re[tail, 0] + 1j * y_im[tail, 0]
+    measured = np.mean(y * np.conj(u[tail]))
+    assert model.closed_loop_response(np.array([f]))[0] == pytest.approx(measured, rel=1e-6)
+
+
+@pytest.mark.parametrize("member", ["family-0-0", "family-0-4", "family-0-11"])
+def test_member_sweep_drives_about_half_the_current_limit(member: str) -> None:
+    # the sweep's velocity amplitude is set for half the limit above the velocity loop;
+    # with a wrong loop response family-0-4 and -11 drew 5 % and 1 % of it
+    config = load_preset(member)
+    trace = simulate(config, "sweep", seed=0)
+    sw = config.sweep
+    rate = math.log(sw.f_stop / sw.f_start) / sw.duration
+    f = sw.f_start * np.exp(rate * np.clip(trace.time - 0.05, 0.0, sw.duration))
+    upper = np.abs(trace.current[f > 0.3 * sw.f_stop])
+    assert 0.3 < np.percentile(upper, 99) / config.drive.current_limit < 1.0
+
+
 def test_cutting_loop_model_follows_the_position_reference() -> None:
     # with the position loop closed the command is v_ref + Kp (x_ref − x): feed the model
     # the equivalent velocity reference v_ref + Kp (x_ref − x_0)

@@ -56,7 +56,6 @@ import tomllib
 from pathlib import Path
 
 import numpy as np
-import scipy.signal
 
 from cutforce.io.atomic import atomic_write_text
 from cutforce.simulation.config import StageConfig
@@ -346,12 +345,9 @@ def _sweep_amplitude(config: StageConfig) -> float:
     """
     from cutforce.simulation.servo import loop_model
 
-    model = loop_model(config, sweep=True)
-    a, b, c, d = model.closed_loop()
     f = np.geomspace(config.sweep.f_start, config.sweep.f_stop, 400)
-    _, h = scipy.signal.dfreqresp(scipy.signal.dlti(a, b, c, d, dt=model.control_period),
-                                 w=2.0 * math.pi * f * model.control_period)
-    gain = np.abs(np.ravel(h))  # current command per velocity command [A per m/s]
+    # current command per velocity command [A per m/s]
+    gain = np.abs(loop_model(config, sweep=True).closed_loop_response(f))
     limit = config.drive.current_limit
     top = np.median(gain[f > 0.3 * config.sweep.f_stop])
     chain = config.plant.chain()

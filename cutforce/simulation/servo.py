@@ -160,15 +160,17 @@ class LoopModel:
 
     def loop_gain(self, frequency: np.ndarray) -> np.ndarray:
         """``L(e^{jωT_c}) = −C (zI − A)⁻¹ B`` at ``frequency`` [Hz] (complex, same shape)."""
-        f = np.atleast_1d(np.asarray(frequency, dtype=float))
-        z = np.exp(2j * math.pi * f * self.control_period)
-        eye = np.eye(self.A.shape[0])
-        g = np.empty(z.size, dtype=complex)
-        for start in range(0, z.size, 512):  # batched solves (the rigid body is defective)
-            zz = z[start : start + 512]
-            x = np.linalg.solve(zz[:, None, None] * eye - self.A, self.B[None, :, :])
-            g[start : start + 512] = (self.C[None, :, :] @ x)[:, 0, 0]
-        return -g.reshape(np.shape(frequency))
+        return -_response(self.A, self.B, self.C, 0.0, frequency, self.control_period)
+
+    def closed_loop_response(self, frequency: np.ndarray) -> np.ndarray:
+        """Velocity command [m/s] → current command [A] of the closed loop at ``frequency``.
+
+        ``C (zI − A − B C)⁻¹ (B D_ref + B_ref) + D_ref`` by direct solves: a transfer-function
+        form (``scipy.signal.dlti`` of this state space) is numerically unusable at this order
+        (tens of states, poles at and near z = 1) and returned gains off by up to 10⁵.
+        """
+        a, b, c, d = self.closed_loop()
+        return _response(a, b, c, float(d[0, 0]), frequency, self.control_period)
 
     def closed_loop_poles(self) -> np.ndarray:
         """Eigenvalues of ``A + B C`` (the z-plane poles of the closed loop)."""
@@ -177,6 +179,20 @@ class LoopModel:
     def closed_loop(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Return ``(A + B C, B D_ref + B_ref, C, D_ref)``: velocity → current command."""
         return (self.A + self.B @ self.C, self.B @ self.D_ref + self.B_ref, self.C, self.D_ref)
+
+
+def _response(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: float, frequency: np.ndarray,
+              period: float) -> np.ndarray:  # fmt: skip
+    """``C (zI − A)⁻¹ B + D`` at ``frequency`` [Hz], z = e^{jωT} (complex, same shape)."""
+    f = np.atleast_1d(np.asarray(frequency, dtype=float))
+    z = np.exp(2j * math.pi * f * period)
+    eye = np.eye(a.shape[0])
+    g = np.empty(z.size, dtype=complex)
+    for start in range(0, z.size, 512):  # batched solves (the rigid body is defective)
+        zz = z[start : start + 512]
+        x = np.linalg.solve(zz[:, None, None] * eye - a, b[None, :, :])
+        g[start : start + 512] = (c[None, :, :] @ x)[:, 0, 0] + d
+    return g.reshape(np.shape(frequency))
 
 
 @dataclass(frozen=True)
