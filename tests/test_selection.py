@@ -180,6 +180,13 @@ def test_verdict_flags_what_the_identification_cannot_vouch_for(identified) -> N
     text = "\n".join(near.lines())
     assert ident.reason in text
     assert "residual per octave" in text
+    # a table mass the sweep did not pin down (σ above half the value) makes Kalman a guess
+    assert ident.undetermined() == ()
+    assert "undetermined-split" not in plain.codes()
+    loose = dataclasses.replace(ident, uncertainties={
+        **ident.uncertainties, "table_mass": 0.6 * ident.lumped["table_mass"]})
+    assert loose.undetermined() == ("table_mass",)
+    assert "undetermined-split" in verdict(loose).codes()
     # a dual-inertia model of a four-mode stage leaves modes to factors
     paper = load_preset("paper2016")
     machine = catalog_machine(paper)

@@ -72,6 +72,7 @@ from cutforce.trace import Trace
 __all__ = [
     "EQUIVALENT_VALIDATION",
     "LUMPED",
+    "UNDETERMINED_SPLIT",
     "Candidate",
     "Identification",
     "excited_band",
@@ -89,6 +90,9 @@ HOLDOUT_EVERY = 4
 #: held-out bins cannot tell them apart (the relative standard error of a weighted RMS over
 #: a few dozen independent bins is 10–15 %). They share the choice and the structure σ.
 EQUIVALENT_VALIDATION = 0.25
+#: Total σ of J_r or M_t, relative to its value, above which the sweep has not determined how
+#: the inertia divides between motor and table (:meth:`Identification.undetermined`).
+UNDETERMINED_SPLIT = 0.5
 #: Least mass of the table element relative to the rigid mass for a plausible fit.
 MIN_TABLE_SHARE = 0.02
 #: Least rise from antiresonance to resonance [dB] of a pair that sets the model order, and
@@ -188,6 +192,16 @@ class Identification:
         c = self.lag_covariance
         den = math.sqrt(c[i, i] * c[j, j])
         return float(c[i, j] / den) if den > 0 else math.nan
+
+    def undetermined(self, limit: float = UNDETERMINED_SPLIT) -> tuple[str, ...]:
+        """Names of J_r and M_t whose total σ exceeds ``limit`` times their value.
+
+        Either one means the sweep did not determine the inertia split: the chain a
+        model-based observer (Kalman) runs on is then a guess, while MEDOB needs only the
+        force-free calibration (the study's Kalman cases fall back to it).
+        """
+        return tuple(name for name in ("motor_inertia", "table_mass")
+                     if not self.uncertainties[name] <= limit * abs(self.lumped[name]))
 
     def to_stage(self, source: str = "") -> StageParameters:
         """Stage parameters of the chosen model (:meth:`FitResult.to_stage`)."""

@@ -23,6 +23,10 @@ reports
   ``ambiguous-model``
       equivalent models (similar validation error) disagree on J_r or M_t by more than
       :data:`AMBIGUOUS_SPREAD` (the structure uncertainty is in the σ);
+  ``undetermined-split``
+      J_r or M_t uncertain by more than :data:`~.select.UNDETERMINED_SPLIT` of its value:
+      the sweep does not tell how the inertia divides between motor and table, so the
+      Kalman observer's chain is a guess (use MEDOB);
   ``tooth-pass-resonance``
       a resonance within :data:`TOOTH_PASS_MARGIN` of the expected tooth-pass range
       (when one is given): cutting there excites the stage, and MEDOB's error grows with
@@ -202,6 +206,12 @@ def verdict(
                 "ambiguous-model",
                 f"equivalent models disagree on {name} by ±{100 * spread / value:.0f} %"
                 " (included in its uncertainty)"))
+    for name in ident.undetermined():
+        warnings.append(VerdictWarning(
+            "undetermined-split",
+            f"{name} = {ident.lumped[name]:.4g} ± {ident.uncertainties[name]:.2g}: the sweep does"
+            " not determine how the inertia divides between motor and table (the Kalman"
+            " observer's chain is a guess there; use MEDOB)"))
     if tooth_pass_range is not None:
         lo, hi = tooth_pass_range
         near = [r for r in ident.fit.resonances

@@ -21,7 +21,11 @@ user runs on a new machine, with nothing but the logs and the catalog:
 
 The Kalman observer runs on the identified chain; per speed it falls back to MEDOB where
 MEDOB's output on the force-free sweep around the tooth pass is smaller (the chain then
-misses something there; recorded as such). Members run as independent tasks
+misses something there; recorded as such), and at every speed where the identification
+left the inertia split undetermined (J_r or M_t with σ above half its value: the chain is
+then a guess, and the force-free output need not show it: on ``family-0-16``, M_t
+6.1 ± 38 kg against 44 kg true, it preferred Kalman, which then erred by 86 N at the
+resonance against MEDOB's 30 N). Members run as independent tasks
 (:func:`cutforce.batch.map_tasks`).
 """
 
@@ -323,10 +327,16 @@ def _score(method: str, stage: StageParameters, idle: list, cut, machine: Machin
 
 
 def _kalman_choice(job: _Job, sweep, stages: dict[str, StageParameters], machine,
-                   band: tuple[float, float], chain_complete: bool) -> str:
-    """Which estimator the Kalman case runs: itself, or MEDOB as its fall-back."""
+                   band: tuple[float, float], chain_complete: bool, split_known: bool) -> str:
+    """Which estimator the Kalman case runs: itself, or MEDOB as its fall-back.
+
+    Either fall-back also takes MEDOB where the sweep left the inertia split undetermined
+    (:meth:`~cutforce.identification.select.Identification.undetermined`).
+    """
     if job.kalman_fallback == "none":
         return "kalman"
+    if not split_known:
+        return "medob"
     if job.kalman_fallback == "chain":
         return "kalman" if chain_complete else "medob"
     observers = {m: make_observer(m, stages[m], sample_period=sweep.sample_period,
@@ -370,6 +380,7 @@ def _run_member(job: _Job) -> tuple[MemberRecord, list[RobustnessRecord]]:
             "table_dead_time": cal.stage.table_dead_time,
         }
     chain_complete = ident.fit.spec is None or ident.fit.spec.n_extra == 0
+    split_known = not ident.undetermined()
     stages = {"medob": medob_stage, "kalman": stage}
     reference = reference_stage(config)
     f1 = float(config.plant.chain().resonance_frequencies()[0])
@@ -390,7 +401,7 @@ def _run_member(job: _Job) -> tuple[MemberRecord, list[RobustnessRecord]]:
             if method == "kalman":
                 unguarded = errors[method]
                 used = _kalman_choice(job, sweep, stages, machine, (0.7 * tooth, cutoff),
-                                      chain_complete)
+                                      chain_complete, split_known)
                 if used == "medob":
                     errors[method] = (errors["medob"] if "medob" in errors else _score(
                         "medob", medob_stage, idle, cut, machine, job, cutoff))
@@ -478,7 +489,8 @@ def robustness_study(
         When the Kalman case runs MEDOB instead: per speed, where MEDOB's force-free output
         on the sweep around the tooth pass is smaller
         (:func:`~cutforce.estimation.calibration.choose_observer`); where the identified
-        chain misses modes of the band; never.
+        chain misses modes of the band; never. The first two also fall back where the
+        sweep left J_r or M_t undetermined (σ above half the value).
     first_member : int
         Index of the first member.
     serial, scheduler
