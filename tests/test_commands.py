@@ -318,6 +318,27 @@ def test_estimate_kalman_with_its_own_friction_map(chain, tmp_path):
     assert error_std(estimate, tuple(chain.cuts[0].meta.extra["cut_window"])) < 5.0
 
 
+def test_estimate_kalman_warns_where_the_identification_doubted_its_chain(chain, tmp_path):
+    text = chain.stage.read_text(encoding="utf-8")
+    doubt = '"[undetermined-split] table_mass = 6.1 ± 38: the sweep does not determine it"'
+    assert "[undetermined-split]" not in text
+    if "warnings = [" in text:
+        doubted = text.replace("warnings = [", f"warnings = [{doubt}, ", 1)
+    else:
+        doubted = text.replace("[identification]\n", f"[identification]\nwarnings = [{doubt}]\n", 1)
+    stage = tmp_path / "doubted.toml"
+    stage.write_text(doubted, encoding="utf-8")
+    args = ["estimate", chain.cut_files[0], "--machine", chain.machine, "--stage", stage]
+    kalman = invoke(*args, "--method", "kalman", "-o", tmp_path / "k.parquet")
+    assert kalman.exit_code == 0, kalman.stderr
+    assert "warning:" in kalman.stderr
+    assert "[undetermined-split]" in kalman.stderr
+    assert "--method medob" in kalman.stderr
+    medob = invoke(*args, "-o", tmp_path / "m.parquet")
+    assert medob.exit_code == 0, medob.stderr
+    assert "undetermined-split" not in medob.stderr
+
+
 def test_estimate_without_reference_or_friction(chain, tmp_path):
     columns = export_columns(chain.cuts[0])
     del columns["fx_N"]

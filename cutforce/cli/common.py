@@ -30,10 +30,12 @@ if TYPE_CHECKING:
 
     from cutforce.estimation import EstimatorSettings
     from cutforce.friction import FrictionMap
+    from cutforce.identification.stage_file import StageFile
     from cutforce.machine import Machine
     from cutforce.stage import StageParameters
 
 __all__ = [
+    "KALMAN_DOUBTS",
     "MACHINE_HELP",
     "RESAMPLE_HELP",
     "TRACE_SUFFIXES",
@@ -46,6 +48,7 @@ __all__ = [
     "error_line",
     "fail_on_error",
     "fmt",
+    "kalman_doubts",
     "load_estimator",
     "machine_option",
     "method_option",
@@ -155,11 +158,14 @@ def load_estimator(
     """
     from cutforce.estimation import EstimatorSettings, check_friction
     from cutforce.friction import load_friction
-    from cutforce.identification.stage_file import load_stage
+    from cutforce.identification.stage_file import load_stage, read_stage_file
     from cutforce.machine import load_machine
 
     machine = load_machine(machine_path)
     stage = load_stage(stage_path, machine)
+    if method == "kalman":
+        for message in kalman_doubts(read_stage_file(stage_path, machine)):
+            warn(console, f"{stage_path}: {message}")
     settings = EstimatorSettings.for_machine(machine, method, lag_compensation)
     fmap = None
     if friction_path is not None:
@@ -169,6 +175,32 @@ def load_estimator(
     else:
         warn(console, "no --friction map: the estimate includes the friction force")
     return EstimatorFiles(machine, stage, settings, fmap)
+
+
+#: Verdict warnings (``cutforce identify``) that make the Kalman observer's chain a guess.
+KALMAN_DOUBTS = ("undetermined-split", "chain-misses-modes")
+
+
+def kalman_doubts(stage_file: StageFile) -> list[str]:
+    """Return what the stage file's identification said against the Kalman observer.
+
+    Parameters
+    ----------
+    stage_file : StageFile
+        From :func:`~cutforce.identification.stage_file.read_stage_file`.
+
+    Returns
+    -------
+    list of str
+        One sentence per recorded warning with a code in :data:`KALMAN_DOUBTS`.
+    """
+    out = []
+    for line in stage_file.identification.get("warnings", []):
+        code = line[1:line.index("]")] if line.startswith("[") and "]" in line else ""
+        if code in KALMAN_DOUBTS:
+            out.append(f"the identification warned {line}; the Kalman observer needs that"
+                       " chain, MEDOB (--method medob) does not")
+    return out
 
 
 def stderr() -> Console:
