@@ -31,6 +31,7 @@ from cutforce.monitoring import (
     read_events,
     write_events,
 )
+from cutforce.monitoring import chatter as chatter_module
 from cutforce.monitoring.envelope import PartSummary
 from cutforce.monitoring.path import HYSTERESIS, PathProfile
 from cutforce.trace import Trace, TraceMeta
@@ -213,6 +214,39 @@ def test_chatter_reported_at_its_frequency_and_not_for_periodic_content() -> Non
     # a strong tone at a spindle harmonic (runout, forced vibration) is no chatter
     harmonic = lambda t: 8.0 * np.sin(2 * np.pi * 7 * SPEED / 60 * t)  # noqa: E731
     assert [e for e in run(synthetic(2.5, extra=harmonic, noise=2.0)) if e.kind == "chatter"] == []
+
+
+def test_chatter_from_the_first_hops_is_not_learned_as_stable() -> None:
+    # the cut chatters 70 ms into the record: the first ten hops are no stable level
+    onset = 0.07
+    growing = lambda t: 8.0 * np.clip((t - onset) / 0.05, 0.0, 1.0) * np.sin(  # noqa: E731
+        2 * np.pi * 1234.5 * t)
+    chatter = [e for e in run(synthetic(0.6, extra=growing, noise=2.0)) if e.kind == "chatter"]
+    assert len(chatter) == 1, chatter
+    assert onset <= chatter[0].time
+    assert chatter[0].detected_at - onset < 0.1
+
+
+def test_a_cuts_growing_load_is_no_chatter() -> None:
+    # an entry: the tooth-pass force grows from 0 to 20 N within 0.1 s; its leak through
+    # the comb sits at the harmonics, and the skirt just outside their guard passes the
+    # spectral test, but the force repeats every revolution (once-per-revolution 0.06)
+    entry = lambda t: np.column_stack([20.0 / (1.0 + np.exp(-(t - 0.2) / 0.02))] * 2)  # noqa: E731
+    data = synthetic(0.6, amplitude=entry, noise=0.2)
+    assert [e for e in run(data) if e.kind == "chatter"] == []
+    ungated = dataclasses.replace(DEFAULT_CONFIG, chatter_opr=0.0)
+    assert [e.kind for e in run(data, config=ungated)] == ["chatter"]
+
+
+def test_a_ring_that_dies_away_is_no_chatter(monkeypatch) -> None:
+    # an impact at 0.3 s rings a 1500 Hz mode down with a 20 ms time constant: narrow-band,
+    # not periodic, but its energy halves from one 10 ms hop to the next
+    ring = lambda t: 60.0 * np.exp(-np.clip(t - 0.3, 0.0, None) / 0.02) * (t >= 0.3) * np.sin(  # noqa: E731
+        2 * np.pi * 1500.0 * t)
+    data = synthetic(0.8, extra=ring, noise=2.0)
+    assert [e for e in run(data) if e.kind == "chatter"] == []
+    monkeypatch.setattr(chatter_module, "DECAY", 0.0)
+    assert len([e for e in run(data) if e.kind == "chatter"]) == 1
 
 
 def test_chatter_monitor_once_per_revolution_indicator() -> None:

@@ -13,19 +13,27 @@ frequency that is no spindle harmonic. ``c`` is band-limited to ``chatter_band``
 Decision
 --------
 Hops whose energy stays below ``chatter_ratio`` times the running stable level update that
-level (the first ten valid hops set it: the air-feed before the cut, or the cut's start). A
-hop above it is a candidate: the last ``chatter_window`` band-limited comb samples are kept
-and their spectrum (Hann window, 4× zero padding, spindle harmonics left out) must show a
-peak ``chatter_peak`` times the band's median level — chatter is narrow-band, noise and
-transients are not. Chatter is
-declared after ``chatter_hops`` consecutive such hops; its time is the start of the first,
+level: the first two valid hops set it (the air feed before the cut, or the cut's start),
+the next eight that stay below average into it, and later ones move it slowly. A hop above
+it is a candidate — from the third valid hop on, so that a cut that chatters from its entry
+is not learned as stable (one hop alone is too uncertain a level: the air feed's noise
+varies by 4× from hop to hop). The last ``chatter_window`` band-limited comb samples are kept and
+their spectrum (Hann window, 4× zero padding, spindle harmonics left out) must show a peak
+``chatter_peak`` times the band's median level — chatter is narrow-band, noise and
+transients are not — and the hop's once-per-revolution indicator (below) must reach
+``chatter_opr``: at an entry the growing load leaks through the comb at the tooth-pass
+harmonics, and the skirt of that line, just outside its guard band, can pass the spectral
+test, but the force still repeats every revolution. Chatter is declared after
+``chatter_hops`` consecutive such hops, none with less than :data:`DECAY` of the energy of
+the one before (a ring that dies away is no chatter); its time is the start of the first,
 its frequency the peak's (parabolic interpolation on the log spectrum).
 
-Cross-check
------------
+Once per revolution
+-------------------
 The once-per-revolution indicator ``var(c)/(2·var(F))`` over the hop (unfiltered comb against
 the force's own variance: about 0 for a cut that repeats every revolution, about 1 for one
-that does not) goes with every event, with the stable level it had before.
+that does not) gates the candidates (``chatter_opr``) and goes with every event, with the
+value it had in the last stable hop before.
 """
 
 from __future__ import annotations
@@ -41,11 +49,15 @@ from numpy.typing import NDArray
 from cutforce.monitoring.config import MonitorConfig, ProcessInfo
 from cutforce.monitoring.events import MonitorEvent
 
-__all__ = ["HARMONIC_GUARD", "ChatterMonitor"]
+__all__ = ["DECAY", "HARMONIC_GUARD", "ChatterMonitor"]
 
 #: Half-width of the bands around spindle harmonics left out of the chatter peak search, as
 #: a fraction of the spindle frequency (at least two bins of the spectrum).
 HARMONIC_GUARD = 0.05
+#: A candidate hop with less than this fraction of the previous candidate's energy ends the
+#: run: chatter grows or holds; a ring that halves within a hop (the tool's first contact
+#: exciting a stage mode) dies away.
+DECAY = 0.5
 
 # scalar state
 (S_N, S_PTR, S_HOP_N, S_HOP_E, S_HOP_C, S_HOP_F, S_HOP_FF, S_HOP_BAD, S_HOP_T0, S_SETTLE,
@@ -138,15 +150,15 @@ def chatter_kernel(
             var = hop_ff / hop - mean * mean
             row[H_OPR] = (hop_c / hop) / (2.0 * var) if var > 0.0 else math.nan
             if hop_bad == 0.0:
-                if s[S_BASE_N] < 10.0:
-                    s[S_BASE] += (energy - s[S_BASE]) / (s[S_BASE_N] + 1.0)
-                    s[S_BASE_N] += 1.0
-                elif energy > ratio * s[S_BASE]:
+                if s[S_BASE_N] >= 2.0 and energy > ratio * s[S_BASE]:
                     row[H_CAND] = 1.0
                     for q in range(n_snap):  # oldest first
                         k = snap + q
                         snaps[n_snaps, q] = snap_ring[k if k < n_snap else k - n_snap]
                     n_snaps += 1
+                elif s[S_BASE_N] < 10.0:  # the first ten below: their mean
+                    s[S_BASE] += (energy - s[S_BASE]) / (s[S_BASE_N] + 1.0)
+                    s[S_BASE_N] += 1.0
                 else:
                     s[S_BASE] += a_base * (energy - s[S_BASE])
             row[H_BASE] = s[S_BASE]
@@ -238,6 +250,7 @@ class ChatterMonitor:
         self._quiet_opr = math.nan
         self._hops = 0
         self._last_pass = -2
+        self._run_energy = 0.0
 
     def process(
         self, time: NDArray, force: NDArray, valid: NDArray
@@ -281,11 +294,15 @@ class ChatterMonitor:
             row = rows[h]
             freq, peak = _peak(snaps[k_snap], self.sample_period, cfg.chatter_band,
                                self.info.spindle_frequency)  # fmt: skip
-            if peak < cfg.chatter_peak:
+            if peak < cfg.chatter_peak or not row[H_OPR] >= cfg.chatter_opr:
                 self._run = 0
                 self._in_chatter = False
                 self._last_pass = -2
                 continue
+            if self._run > 0 and row[H_ENERGY] < DECAY * self._run_energy:
+                self._run = 0  # a ring that dies away (an impact), not a vibration that grows
+                self._in_chatter = False
+            self._run_energy = float(row[H_ENERGY])
             self._last_pass = g
             if self._run == 0:
                 self._run_start = float(row[H_T0])

@@ -123,6 +123,11 @@ class MonitorConfig:
         stable level ...
     chatter_peak : float
         ... with a spectral peak this many times the band's median level ...
+    chatter_opr : float
+        ... and a once-per-revolution indicator of at least this (the share of the force's
+        variance that does not repeat every revolution: about 0 for a stable cut, about 1
+        once it chatters; what leaks through the comb while the load grows at an entry
+        repeats, and stays below it) ...
     chatter_hops : int
         ... in this many consecutive decisions.
 
@@ -176,6 +181,7 @@ class MonitorConfig:
     chatter_window: int = 1024
     chatter_ratio: float = 4.0
     chatter_peak: float = 30.0
+    chatter_opr: float = 0.2
     chatter_hops: int = 2
     overload_window: float = 1e-3
     path_bin: float = 0.25e-3
@@ -203,6 +209,8 @@ class MonitorConfig:
                      "overload_window", "path_bin", "chatter_ratio", "chatter_peak"):  # fmt: skip
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
+        if not 0 <= self.chatter_opr < 1:
+            raise ValueError(f"chatter_opr must lie in [0, 1), got {self.chatter_opr!r}")
 
     def to_dict(self) -> dict[str, Any]:
         """Return all settings as a plain dictionary."""
