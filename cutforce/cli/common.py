@@ -158,13 +158,14 @@ def load_estimator(
     """
     from cutforce.estimation import EstimatorSettings, check_friction
     from cutforce.friction import load_friction
-    from cutforce.identification.stage_file import load_stage, read_stage_file
+    from cutforce.identification.stage_file import read_stage_file
     from cutforce.machine import load_machine
 
     machine = load_machine(machine_path)
-    stage = load_stage(stage_path, machine)
+    stage_file = read_stage_file(stage_path, machine)
+    stage = stage_file.observer_stage()
     if method == "kalman":
-        for message in kalman_doubts(read_stage_file(stage_path, machine)):
+        for message in kalman_doubts(stage_file):
             warn(console, f"{stage_path}: {message}")
     settings = EstimatorSettings.for_machine(machine, method, lag_compensation)
     fmap = None

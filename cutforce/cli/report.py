@@ -46,7 +46,7 @@ from cutforce.estimation import (
 )
 from cutforce.friction import FrictionMap, load_friction_maps
 from cutforce.identification import DEFAULT_COHERENCE_THRESHOLD, FitResult, identify
-from cutforce.identification.stage_file import StageFile, load_stage, read_stage_file
+from cutforce.identification.stage_file import StageFile, read_stage_file
 from cutforce.machine import Machine, load_machine
 from cutforce.methods import METHODS
 from cutforce.reporting import Provenance, display_maps, sweep_from, write_report
@@ -275,7 +275,7 @@ def report_command(
             raise FileNotFoundError(f"{output}: directory {str(output.parent)!r} does not exist")
         machine = load_machine(machine_path)
         stage_file = read_stage_file(stage_path, machine)
-        stage = load_stage(stage_path, machine)  # with the identified chain, if any
+        stage = stage_file.observer_stage()  # with the identified chain, if any
         maps = load_friction_maps(list(friction_paths))
         use_methods, lags = _configurations(maps, methods, lag)
         notes: list[str] = []

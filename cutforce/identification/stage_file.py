@@ -171,6 +171,12 @@ class StageFile:
     identification: dict[str, Any] = field(default_factory=dict)
     path: Path | None = None
 
+    def observer_stage(self) -> StageParameters:
+        """Return the stage the observers use: an identified chain carries its mechanics."""
+        if self.identification.get("model") != "chain":
+            return self.stage
+        return self.stage.replace(chain=self.chain())
+
     def chain(self) -> MultiMassChain | None:
         """Return the identified mechanics as a chain (with spring dampers), if recorded."""
         ident = self.identification
@@ -418,10 +424,7 @@ def load_stage(path: str | os.PathLike[str], machine: Machine | None = None) -> 
     ValueError
         See :func:`read_stage_file`.
     """
-    document = read_stage_file(path, machine)
-    if document.identification.get("model") != "chain":
-        return document.stage
-    return document.stage.replace(chain=document.chain())
+    return read_stage_file(path, machine).observer_stage()
 
 
 def save_identification(
