@@ -227,6 +227,26 @@ def test_chatter_from_the_first_hops_is_not_learned_as_stable() -> None:
     assert chatter[0].detected_at - onset < 0.1
 
 
+def test_chatter_is_seen_through_short_invalid_stretches_at_every_tooth(monkeypatch) -> None:
+    # a heavy cut at low feed: the table stops or reverses at every tooth and the estimate
+    # is invalid (uncompensated friction, 60 N off) for 2 ms of each 20 ms tooth period
+    speed, onset = 1500.0, 1.0
+    growing = lambda t: 8.0 * np.clip((t - onset) / 0.05, 0.0, 1.0) * np.sin(  # noqa: E731
+        2 * np.pi * 1234.5 * t)
+    data = synthetic(2.0, speed=speed, extra=growing, noise=2.0)
+    gaps = (data.time * 2 * speed / 60.0) % 1.0 < 0.1
+    data = MonitorInput(data.time, np.where(gaps, data.force + 60.0, data.force), ~gaps,
+                        data.table_position)
+    process = ProcessInfo(speed, 2)
+    chatter = [e for e in run(data, process) if e.kind == "chatter"]
+    assert len(chatter) >= 1
+    assert onset <= chatter[0].time and chatter[0].detected_at - onset < 0.1
+    assert chatter[0].data["frequency"] == pytest.approx(1234.5, rel=0.01)
+    # every gap starting the comb over (a revolution of history lost each time): none
+    monkeypatch.setattr(chatter_module, "BRIDGE", 0.0)
+    assert [e for e in run(data, process) if e.kind == "chatter"] == []
+
+
 def test_a_cuts_growing_load_is_no_chatter() -> None:
     # an entry: the tooth-pass force grows from 0 to 20 N within 0.1 s; its leak through
     # the comb sits at the harmonics, and the skirt just outside their guard passes the
@@ -314,6 +334,22 @@ def test_teach_in_bands_tighten_with_more_parts_and_air_cut_is_found() -> None:
     quiet = monitor_estimate(part(seed=11), ProcessInfo(SPEED, 2), sample_period=DT,
                              reference=five)  # fmt: skip
     assert quiet.events == ()
+
+
+def test_no_air_cut_where_good_parts_scatter_as_much_as_the_cut() -> None:
+    # the cut's level varies from one 20 ms stretch to the next by a factor e^±1: a bin of
+    # a good part falls below 0.3·μ about as often as it would without the tool
+    def varying(seed):
+        gain = np.random.default_rng(100 + seed).lognormal(0.0, 1.0, 200)
+        return lambda t: np.repeat(gain[np.floor(t / 0.02).astype(int), None], 2, axis=1)
+
+    ref = TeachIn([summary(part(varying(k), seed=k)) for k in range(5)], DEFAULT_CONFIG)
+    lo, _ = ref.band()
+    assert np.nanmedian(lo[ref.cutting]) < 0  # the band cannot tell a cut from none
+    air = [e for s in range(20, 26) for e in monitor_estimate(
+        part(varying(s), seed=s), ProcessInfo(SPEED, 2), sample_period=DT, reference=ref
+    ).events if e.kind == "air_cut"]  # fmt: skip
+    assert air == []  # 2 on these six parts when a level below 0.3·μ was enough
 
 
 def test_envelope_and_wear_trend_for_parts_that_cut_harder() -> None:

@@ -49,7 +49,7 @@ from numpy.typing import NDArray
 from cutforce.monitoring.config import MonitorConfig, ProcessInfo
 from cutforce.monitoring.events import MonitorEvent
 
-__all__ = ["DECAY", "HARMONIC_GUARD", "ChatterMonitor"]
+__all__ = ["BRIDGE", "DECAY", "HARMONIC_GUARD", "ChatterMonitor"]
 
 #: Half-width of the bands around spindle harmonics left out of the chatter peak search, as
 #: a fraction of the spindle frequency (at least two bins of the spectrum).
@@ -58,11 +58,17 @@ HARMONIC_GUARD = 0.05
 #: run: chatter grows or holds; a ring that halves within a hop (the tool's first contact
 #: exciting a stage mode) dies away.
 DECAY = 0.5
+#: Invalid stretches up to this fraction of a revolution are bridged by the force of a
+#: revolution before (the comb sees no change there) instead of starting the comb over: in a
+#: heavy cut at low feed the table stops or reverses at every tooth and the estimate is
+#: invalid for a few milliseconds each time (the friction direction is unknown), which says
+#: nothing about the vibration the comb looks for. Longer gaps start the comb over.
+BRIDGE = 0.25
 
 # scalar state
 (S_N, S_PTR, S_HOP_N, S_HOP_E, S_HOP_C, S_HOP_F, S_HOP_FF, S_HOP_BAD, S_HOP_T0, S_SETTLE,
- S_BASE, S_BASE_N, S_LAST_BAD, S_SNAP) = range(14)  # fmt: skip
-N_STATE = 14
+ S_BASE, S_BASE_N, S_LAST_BAD, S_SNAP, S_GAP) = range(15)  # fmt: skip
+N_STATE = 15
 # hop records
 H_T0, H_T1, H_ENERGY, H_BASE, H_OPR, H_CAND, H_BAD = range(7)
 N_HOP = 7
@@ -76,12 +82,14 @@ def chatter_kernel(
 ) -> tuple[int, int]:  # fmt: skip
     """Comb, band-pass and hop energies for one chunk; returns (hops, snapshots) written.
 
-    ``par`` = [samples per revolution, hop length, chatter ratio, baseline memory [hops]].
+    ``par`` = [samples per revolution, hop length, chatter ratio, baseline memory [hops],
+    longest bridged gap [samples]].
     """
     lag = par[0]
     hop = int(par[1])
     ratio = par[2]
     a_base = 1.0 / par[3]
+    bridge = par[4]
     n_ring = ring.shape[0]
     n_snap = snap_ring.shape[0]
     # the band-pass (order 2: two biquads) in locals for the loop
@@ -97,18 +105,24 @@ def chatter_kernel(
     n = s[S_N]
     hop_n, hop_e, hop_c = s[S_HOP_N], s[S_HOP_E], s[S_HOP_C]
     hop_f, hop_ff, hop_bad = s[S_HOP_F], s[S_HOP_FF], s[S_HOP_BAD]
-    settle, last_bad = s[S_SETTLE], s[S_LAST_BAD]
+    settle, last_bad, gap = s[S_SETTLE], s[S_LAST_BAD], s[S_GAP]
     snap = int(s[S_SNAP])
     for i in range(force.shape[0]):
         f = force[i]
         ok = valid[i]
-        if not ok:
-            last_bad = n
-        ring[ptr] = f if ok else 0.0
         a = ptr - i0
         if a < 0:
             a += n_ring
         b = a - 1 if a > 0 else n_ring - 1
+        if ok:
+            gap = 0.0
+        else:
+            gap += 1.0
+            if gap > bridge:
+                last_bad = n
+            else:  # a short gap is bridged by the cut of a revolution before: no comb output
+                f = (1.0 - frac) * ring[a] + frac * ring[b]
+        ring[ptr] = f if gap <= bridge else 0.0
         c = 0.0
         usable = n - last_bad > lag + 2.0  # this sample and the one a revolution ago valid
         if usable:
@@ -168,7 +182,7 @@ def chatter_kernel(
     s[S_N] = n
     s[S_HOP_N], s[S_HOP_E], s[S_HOP_C] = hop_n, hop_e, hop_c
     s[S_HOP_F], s[S_HOP_FF], s[S_HOP_BAD] = hop_f, hop_ff, hop_bad
-    s[S_SETTLE], s[S_LAST_BAD] = settle, last_bad
+    s[S_SETTLE], s[S_LAST_BAD], s[S_GAP] = settle, last_bad, gap
     s[S_SNAP] = snap
     zi[0, 0], zi[0, 1], zi[1, 0], zi[1, 1] = z00, z01, z10, z11
     return n_hops, n_snaps
@@ -231,7 +245,7 @@ class ChatterMonitor:
         self.config = config
         lag = 1.0 / (process.spindle_frequency * sample_period)
         self._hop = max(1, round(config.chatter_hop / sample_period))
-        self._par = np.array([lag, self._hop, config.chatter_ratio, 50.0])
+        self._par = np.array([lag, self._hop, config.chatter_ratio, 50.0, BRIDGE * lag])
         self._ring_len = int(lag) + 4
         self._sos = _band_pass(lo, hi, 1.0 / sample_period)
         assert self._sos.shape == (2, 6)  # the kernel holds two biquads in locals

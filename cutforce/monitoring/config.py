@@ -150,7 +150,7 @@ class MonitorConfig:
         Band half-width floor as a fraction of the reference level.
     air_cut_fraction : float
         Air cut where the level falls below this fraction of the reference's cutting level
-        (above the noise floor), ...
+        (above the noise floor) and below the taught band, ...
     air_cut_bins : int
         ... for this many consecutive path bins.
 

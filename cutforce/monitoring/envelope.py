@@ -17,8 +17,10 @@ the band is ``μ ± max(k·√(1+1/N)·s_b, margin·μ)``; where it does not,
 :class:`EnvelopeMonitor` compares a running part bin by bin:
 
 * ``air_cut`` (alarm): the reference cuts in the bin (its level at least a quarter of the
-  program's typical cutting level) and the part's level is below ``air_cut_fraction·μ`` for
-  ``air_cut_bins`` bins in a row — a missing tool, or a missing workpiece;
+  program's typical cutting level) and the part's level is below ``air_cut_fraction·μ`` and
+  below the band for ``air_cut_bins`` bins in a row — a missing tool, or a missing
+  workpiece (where the good parts scatter as much as the cut itself, the band reaches below
+  zero and no air cut can be told from noise);
 * ``envelope`` (warning): the level leaves the band (reported once per excursion).
 
 The wear trend (:class:`WearTrend`) follows the ratio of each part's mean cutting level to the
@@ -405,21 +407,24 @@ class EnvelopeMonitor:
         events = []
         t0 = self._start[b]
         at = f"at path {b * cfg.path_bin * 1e3:.2f} mm"
-        if ref.cutting[b] and level < cfg.air_cut_fraction * mu:
+        lo, hi = self._lower[b], self._upper[b]
+        # an air cut must also leave the taught band: where the good parts' level scatters
+        # as much as the cut itself (a small cut in a noisy estimate) a low bin is noise
+        air = min(cfg.air_cut_fraction * mu, lo)
+        if ref.cutting[b] and level < air:
             if self._air_run == 0:
                 self._air_start = t0
             self._air_run += 1
             if self._air_run == cfg.air_cut_bins:
                 events.append(MonitorEvent(
                     time=self._air_start, kind="air_cut", severity="alarm", value=level,
-                    threshold=cfg.air_cut_fraction * mu,
+                    threshold=air,
                     detail=(f"no cutting force {at}: level {level:.2f} N where the reference"
                             f" cut with {mu:.2f} N (missing tool or workpiece)"),
                     detected_at=now, data={"path": b * cfg.path_bin, "unit": "N"},
                 ))  # fmt: skip
             return events
         self._air_run = 0
-        lo, hi = self._lower[b], self._upper[b]
         outside = level < lo or level > hi
         if outside and not self._outside:
             side, limit = ("above", hi) if level > hi else ("below", lo)
