@@ -240,7 +240,8 @@ def test_chatter_is_seen_through_short_invalid_stretches_at_every_tooth(monkeypa
     process = ProcessInfo(speed, 2)
     chatter = [e for e in run(data, process) if e.kind == "chatter"]
     assert len(chatter) >= 1
-    assert onset <= chatter[0].time and chatter[0].detected_at - onset < 0.1
+    assert onset <= chatter[0].time
+    assert chatter[0].detected_at - onset < 0.1
     assert chatter[0].data["frequency"] == pytest.approx(1234.5, rel=0.01)
     # every gap starting the comb over (a revolution of history lost each time): none
     monkeypatch.setattr(chatter_module, "BRIDGE", 0.0)

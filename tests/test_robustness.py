@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 
+import numpy as np
 import pytest
 
 from cutforce.identification.select import LUMPED
@@ -45,6 +46,14 @@ def test_member_record_carries_identification_against_truth(result) -> None:
     covered = member.covered()
     assert set(covered) == set(LUMPED)
     assert result.coverage()["all"] == pytest.approx(sum(covered.values()) / len(covered))
+    # the coverage without the parameters whose σ exceeds half their value
+    sharp = member.determined()
+    assert sharp == {k: member.uncertainties[k] <= 0.5 * abs(member.lumped[k]) for k in LUMPED}
+    det = result.determined_coverage()
+    assert det["parameters"] == len(LUMPED)
+    assert det["determined"] == sum(sharp.values())
+    hits = [covered[k] for k in LUMPED if sharp[k]]
+    assert det["coverage"] == pytest.approx(np.mean(hits) if hits else np.nan, nan_ok=True)
     assert member.calibration["chosen"]
 
 

@@ -298,7 +298,9 @@ def robustness_summary(result: RobustnessResult) -> dict[str, Any]:
     dict
         ``ratio`` (per method: min, q10, median, q90, max of identified/reference),
         ``error_median`` (per method and side [N]), ``coverage_2sigma`` (per lumped quantity
-        and ``all``), ``fallbacks`` (Kalman cases that ran MEDOB), ``targets``
+        and ``all``), ``coverage_2sigma_determined``
+        (:meth:`~cutforce.studies.robustness.RobustnessResult.determined_coverage`),
+        ``fallbacks`` (Kalman cases that ran MEDOB), ``targets``
         (:meth:`~cutforce.studies.robustness.RobustnessResult.targets`), ``failures``,
         ``members``, ``elapsed`` [s].
     """
@@ -313,6 +315,7 @@ def robustness_summary(result: RobustnessResult) -> dict[str, Any]:
         "error_median": {m: {w: float(np.median(result.errors(m, w)))
                              for w in ("identified", "reference")} for m in methods},
         "coverage_2sigma": result.coverage(),
+        "coverage_2sigma_determined": result.determined_coverage(),
         "fallbacks": sum(1 for r in result.records
                          if r.method == "kalman" and r.estimator != "kalman"),
         "targets": result.targets(),
@@ -378,6 +381,7 @@ def robustness_tables(result: RobustnessResult) -> list[Table]:
 
     t = summary["targets"]
     cov = summary["coverage_2sigma"]
+    det = summary["coverage_2sigma_determined"]
     targets = Table(title="targets (issue 11)", box=box.SIMPLE_HEAD, pad_edge=False)
     for name in ("target", "measured", "met"):
         targets.add_column(name)
@@ -395,7 +399,9 @@ def robustness_tables(result: RobustnessResult) -> list[Table]:
          t["kalman_better_median_met"]),
         ("true lumped value within 2σ for ≥ 90 %",
          f"{100 * cov['all']:.0f} % ("
-         + ", ".join(f"{k} {100 * v:.0f} %" for k, v in cov.items() if k != "all") + ")",
+         + ", ".join(f"{k} {100 * v:.0f} %" for k, v in cov.items() if k != "all")
+         + f"); {100 * det['coverage']:.0f} % of the {det['determined']:.0f} of"
+         f" {det['parameters']:.0f} whose σ is at most half the value",
          t["coverage_met"]),
     ]
     for name, measured, met in rows:

@@ -50,7 +50,7 @@ from cutforce.estimation import (
 )
 from cutforce.estimation.calibration import calibrate_observer, choose_observer
 from cutforce.evaluation import error_std
-from cutforce.identification.select import LUMPED, identify_stage
+from cutforce.identification.select import LUMPED, UNDETERMINED_SPLIT, identify_stage
 from cutforce.machine import Machine
 from cutforce.observers import make_observer
 from cutforce.simulation import StageConfig, catalog_machine, load_preset, simulate
@@ -172,9 +172,19 @@ class MemberRecord:
         return {name: abs(self.lumped[name] - self.truth[name]) <= k * self.uncertainties[name]
                 for name in LUMPED}
 
+    def determined(self, limit: float = UNDETERMINED_SPLIT) -> dict[str, bool]:
+        """Whether each lumped value's σ is at most ``limit`` times the value.
+
+        A σ above it covers almost anything (``family-0-0``'s dead times once had σ = 4.4 s
+        from a singular Jacobian), so the coverage is also reported without those.
+        """
+        return {name: self.uncertainties[name] <= limit * abs(self.lumped[name])
+                for name in LUMPED}
+
     def to_dict(self) -> dict[str, Any]:
         """Return the record as a JSON-serialisable dictionary."""
-        return {**asdict(self), "modes": list(self.modes), "covered": self.covered()}
+        return {**asdict(self), "modes": list(self.modes), "covered": self.covered(),
+                "determined": self.determined()}
 
 
 @dataclass(frozen=True)
@@ -225,6 +235,18 @@ class RobustnessResult:
         out = {name: float(np.mean(v)) for name, v in hits.items()}
         out["all"] = float(np.mean([x for v in hits.values() for x in v]))
         return out
+
+    def determined_coverage(self, k: float = 2.0) -> dict[str, float]:
+        """Coverage over the parameters whose σ is informative (:meth:`MemberRecord.determined`).
+
+        Returns ``coverage`` (fraction within ``k``σ among them), ``determined`` (how many)
+        and ``parameters`` (how many in all).
+        """
+        pairs = [(m.covered(k)[name], m.determined()[name]) for m in self.members
+                 for name in LUMPED]
+        hits = [c for c, d in pairs if d]
+        return {"coverage": float(np.mean(hits)) if hits else math.nan,
+                "determined": float(len(hits)), "parameters": float(len(pairs))}
 
     def targets(self) -> dict[str, Any]:
         """Return the issue's targets as measured: the figures and whether each is met."""
