@@ -317,23 +317,3 @@ def test_a_format_2_field_of_the_wrong_type_or_unknown_is_refused(tmp_path):
     (tmp_path / "text.parquet").write_text("not parquet")
     with pytest.raises(ValueError, match="cannot read friction map"):
         load_friction(tmp_path / "text.parquet")
-
-
-def test_a_table_that_reverses_at_the_stop_is_not_compensated_the_old_way(clean_run):
-    # forward at the feed, a hard stop that overshoots and creeps back below min_speed (a
-    # stiff position loop at the end of a move): the 20 Hz direction velocity still says
-    # forward for milliseconds after the table reversed, and subtracting the forward
-    # friction there put ~2 F_c (75 N here) into the valid estimate
-    fmap = from_runs([clean_run], 0)
-    feed, back = 0.02, -0.2 * fmap.min_speed
-    dec = 2.0  # m/s²: 10 ms from the feed to the creep back
-    v = np.concatenate([np.zeros(400), np.linspace(0.0, feed, 800), np.full(4000, feed),
-                        np.arange(feed, back, -dec * DT), np.full(600, back), np.zeros(400)])
-    pos = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1])) * DT])
-    ref = Reference(pos, np.gradient(pos, DT), np.gradient(np.gradient(pos, DT), DT))
-    trace = idle_run(reference=ref)
-    est = make_observer("medob", STAGE, friction=fmap).estimate(trace)
-    assert est.valid[5400:6000].sum() == 0  # reversal at sample ~5400, creep to 6010
-    assert est.valid.sum() > 3000  # the feed is still estimated
-    # before the reversal check: 112 valid samples after the reversal, up to 75 N
-    assert np.max(np.abs(est.force[est.valid])) < 2.0

@@ -13,7 +13,7 @@ With the aligned current command w, positions y = [θ_m, x_t] and friction f, th
 
 State layout (``HEADER`` entries, then the estimate x̂ of length n, then three ring buffers
 of length ``L`` = a power of two): ``[count, v_smooth, settle countdown, last friction row,
-w[j−1], f[j−1], v_fast, x̂, current ring, motor ring, table ring]``.
+w[j−1], f[j−1], x̂, current ring, motor ring, table ring]``.
 """
 
 from __future__ import annotations
@@ -25,13 +25,13 @@ import numba
 import numpy as np
 
 from cutforce.observers._kernel import OK, STARTUP, delayed, friction_step
-from cutforce.observers.base import DEFAULT_VELOCITY_CUTOFF, REVERSAL_CUTOFF
+from cutforce.observers.base import DEFAULT_VELOCITY_CUTOFF
 
 if TYPE_CHECKING:
     from cutforce.friction.map import FrictionMap
     from cutforce.observers.lag import Alignment
 
-HEADER = 7
+HEADER = 6
 
 PAR_DT = 0
 PAR_SHIFT_CURRENT = 1
@@ -47,8 +47,7 @@ PAR_COVER_SPEED = 10  # [m/s]
 PAR_FRACTIONAL = 11  # 1: positions through the fractional-delay interpolator
 PAR_MOTOR_TAPS = 12  # four taps
 PAR_TABLE_TAPS = 16  # four taps
-PAR_BETA_FAST = 20  # smoothing factor of the reversal check's velocity
-N_PAR = 21
+N_PAR = 20
 
 _NO_FRICTION_GRID = np.array([0.0, 1.0, 1.0, 0.0, 1.0, 0.0, 0.0])
 _NO_FRICTION_VALUES = np.zeros((2, 1))
@@ -79,7 +78,6 @@ def kalman_kernel(
     min_speed = par[PAR_MIN_SPEED]
     cover_speed = par[PAR_COVER_SPEED]
     beta = par[PAR_BETA]
-    beta_fast = par[PAR_BETA_FAST]
     settle = int(par[PAR_SETTLE])
     frac = par[PAR_FRACTIONAL] > 0.0
     hm0, hm1 = par[PAR_MOTOR_TAPS], par[PAR_MOTOR_TAPS + 1]
@@ -104,9 +102,7 @@ def kalman_kernel(
         state[3] = -1.0
         state[4] = 0.0
         state[5] = 0.0
-        state[6] = 0.0
     vs = state[1]
-    vf = state[6]
     countdown = int(state[2])
     last_row = int(state[3])  # -1: friction not subtracted at the previous sample
     w_prev = state[4]
@@ -131,9 +127,7 @@ def kalman_kernel(
             m0 = state[bm + ((j - n2) & mask)]
             t0 = state[bt + ((j - n3) & mask)]
             t1 = state[bt + ((j - n3 - 1) & mask)]
-        v1 = (t0 - t1) * inv_dt
-        vs += beta * (v1 - vs)  # smoothed v_t for the friction direction
-        vf += beta_fast * (v1 - vf)  # and the faster one that sees a reversal
+        vs += beta * ((t0 - t1) * inv_dt - vs)  # smoothed v_t for the friction direction
         if j == 0:
             # x̂ = (I − Ā)⁻¹ (B̄ [w, 0] + L y): the estimator's rest state for these signals
             for r in range(n):
@@ -157,7 +151,7 @@ def kalman_kernel(
         code = OK
         if use_friction:
             fric, code, last_row, countdown = friction_step(
-                vs, vf, t0, j, last_row, countdown, min_speed, cover_speed, settle, fgrid, fvals,
+                vs, t0, j, last_row, countdown, min_speed, cover_speed, settle, fgrid, fvals,
                 report,
             )
         if j < startup:
@@ -175,7 +169,6 @@ def kalman_kernel(
     state[3] = last_row
     state[4] = w_prev
     state[5] = f_prev
-    state[6] = vf
     for r in range(n):
         state[bx + r] = x[r]
 
@@ -231,5 +224,4 @@ def pack_parameters(
         raise ValueError(f"velocity_cutoff must be positive, got {velocity_cutoff!r}")
     # first-order low-pass of the direction velocity: v_s += β (v − v_s)
     par[PAR_BETA] = 1.0 - math.exp(-2.0 * math.pi * velocity_cutoff * sample_period)
-    par[PAR_BETA_FAST] = 1.0 - math.exp(-2.0 * math.pi * REVERSAL_CUTOFF * sample_period)
     return par, fgrid, fvals, float(velocity_cutoff)

@@ -8,7 +8,7 @@ the same order, bit for bit.
 
 State layout (``HEADER`` entries, then three ring buffers of length ``L`` = a power of two):
 ``[count, v_smooth, ξ0, ξ1, z00, z01, z10, z11, settle countdown, last friction row, ξ2,
-v_fast, current ring, motor ring, table ring]``.
+current ring, motor ring, table ring]``.
 
 With fractional dead times (``PAR_FRACTIONAL``) each position read is the four-tap
 interpolation :func:`delayed` instead of one ring entry; whole-sample alignment takes the
@@ -26,7 +26,7 @@ import numpy as np
 
 from cutforce.friction._lookup import interp_friction
 
-HEADER = 12
+HEADER = 11
 
 PAR_C_CURRENT = 0  # K_t / R                      [N/A]
 PAR_C_ALPHA = 1  # coefficient of α_m            [N per rad/s²]
@@ -47,17 +47,13 @@ PAR_COVER_SPEED = 15  # [m/s] from here an uncovered position is an error, below
 PAR_FRACTIONAL = 16  # 1: positions through the fractional-delay interpolator
 PAR_MOTOR_TAPS = 17  # four taps
 PAR_TABLE_TAPS = 21  # four taps
-PAR_BETA_FAST = 25  # smoothing factor of the reversal check's velocity
-N_PAR = 26
+N_PAR = 25
 
 OK = 0  #: valid estimate
 STARTUP = 1  #: uses samples from before the first input
 SLOW = 2  #: friction not compensated: slower than the map's speed range, or the LPF is
 #: still settling after compensation switched on or changed direction
 UNCOVERED = 3  #: position/direction outside the friction map (edge value used)
-#: Share of the map's ``min_speed`` below which the fast velocity (``PAR_BETA_FAST``) says
-#: the table stops: the direction velocity lags it by milliseconds at the end of a move.
-STOP_SHARE = 0.5
 
 
 @numba.njit(cache=True, inline="always")
@@ -69,17 +65,13 @@ def delayed(state, base, j, mask, h0, h1, h2, h3):
 
 @numba.njit(cache=True, _nrt=False)  # per sample: no reference counting (no allocation)
 def friction_step(
-    vs, vf, position, j, last_row, countdown, min_speed, cover_speed, settle, fgrid, fvals,
-    report,
+    vs, position, j, last_row, countdown, min_speed, cover_speed, settle, fgrid, fvals, report
 ):
     """Friction compensation of one sample, shared by the observer kernels.
 
     Returns ``(friction, status code, direction row, countdown)``: the map's friction at
-    ``position`` for the direction of the smoothed velocity ``vs`` (0 below ``min_speed``,
-    and 0 while the fast velocity ``vf`` points the other way or is slower than
-    :data:`STOP_SHARE` of ``min_speed``: the table stops or reverses, e.g. overshoots at the
-    end of a move, while ``vs`` still lags behind in the old direction), the sample's
-    status (OK, SLOW while too slow, stopping or reversing, or while the filter settles for
+    ``position`` for the direction of the smoothed velocity ``vs`` (0 below ``min_speed``),
+    the sample's status (OK, SLOW while too slow or while the filter settles for
     ``settle`` samples after the compensation switched or changed direction, UNCOVERED with
     the position recorded in ``report`` when feed motion leaves the map), the row used
     (−1: none) and the updated settling countdown.
@@ -87,7 +79,7 @@ def friction_step(
     fric = 0.0
     code = OK
     row = -1
-    if abs(vs) >= min_speed and vs * vf > 0.0 and abs(vf) >= STOP_SHARE * min_speed:
+    if abs(vs) >= min_speed:
         row = 0 if vs > 0.0 else 1
         fric, covered = interp_friction(fgrid, fvals, row, position)
         if not covered and abs(vs) < cover_speed:
@@ -136,7 +128,6 @@ def observer_kernel(
     min_speed = par[PAR_MIN_SPEED]
     cover_speed = par[PAR_COVER_SPEED]
     beta = par[PAR_BETA]
-    beta_fast = par[PAR_BETA_FAST]
     settle = int(par[PAR_SETTLE])
     frac = par[PAR_FRACTIONAL] > 0.0
     hm0, hm1 = par[PAR_MOTOR_TAPS], par[PAR_MOTOR_TAPS + 1]
@@ -171,9 +162,7 @@ def observer_kernel(
         state[2] = hc[17] * current[0]
         state[3] = hc[18] * current[0]
         state[10] = hc[19] * current[0]
-        state[11] = 0.0
     vs = state[1]
-    vf = state[11]
     xi0 = state[2]
     xi1 = state[3]
     xi2 = state[10]
@@ -215,15 +204,13 @@ def observer_kernel(
         omega = (m0 - m2) * half_inv_dt  # ω_m
         acc = (t0 - 2.0 * t1 + t2) * inv_dt2  # a_t
         vel = (t0 - t2) * half_inv_dt  # v_t
-        v1 = (t0 - t1) * inv_dt
-        vs += beta * (v1 - vs)  # smoothed v_t for the friction direction
-        vf += beta_fast * (v1 - vf)  # and the faster one that sees a reversal
+        vs += beta * ((t0 - t1) * inv_dt - vs)  # smoothed v_t for the friction direction
         # Eq. (7) inside the LPF: (K_t I − J_r α_m − D_r ω_m)/R − M_t a_t − C_t v_t
         raw = c_cur * i_bar - c_alpha * alpha - c_omega * omega - c_acc * acc - c_vel * vel
         code = OK
         if use_friction:
             fric, code, last_row, countdown = friction_step(
-                vs, vf, t1, j, last_row, countdown, min_speed, cover_speed, settle, fgrid, fvals,
+                vs, t1, j, last_row, countdown, min_speed, cover_speed, settle, fgrid, fvals,
                 report,
             )
             raw -= fric  # Eq. (7): − (T̂_fric/R + F̂_fric)
@@ -255,7 +242,6 @@ def observer_kernel(
 
     state[0] = count + n_in
     state[1] = vs
-    state[11] = vf
     state[2] = xi0
     state[3] = xi1
     state[10] = xi2

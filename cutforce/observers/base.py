@@ -31,10 +31,9 @@ registers filled with it, H(s) and the LPF at steady state), so the output start
 a jump. The first ``startup_samples = max shift + 2 + LPF settling`` outputs (settling:
 the time for the LPF step error to fall below 1e-3; 38 samples for the paper's dead times
 at 2 kHz, order 2) are flagged invalid. With a friction map, outputs are also invalid
-while the table moves slower than the map's ``min_speed``, stops or reverses (a faster
-smoothed velocity, :data:`REVERSAL_CUTOFF`, falls below half of it or points the other
-way; friction is then not subtracted) and for the LPF settling time after compensation
-switches on, off or changes direction; positions outside the map raise ``ValueError``.
+while the table moves slower than the map's ``min_speed`` (friction is then not
+subtracted) and for the LPF settling time after compensation switches on, off or changes
+direction; positions outside the map raise ``ValueError``.
 """
 
 from __future__ import annotations
@@ -57,14 +56,6 @@ if TYPE_CHECKING:
 #: Default smoothing cutoff [Hz] of the table velocity that decides the friction direction
 #: when no friction map is given (a map carries its own).
 DEFAULT_VELOCITY_CUTOFF = 20.0
-#: Cutoff [Hz] of the faster smoothed table velocity that flags a stop or a reversal: while
-#: it points against the direction velocity (which lags it by about 8 ms at 20 Hz) or is
-#: slower than half the map's ``min_speed``, the friction direction is unknown, friction is
-#: not subtracted and the estimate is invalid. At the stop of a move a table that overshoots
-#: reverses while the direction velocity still says forward, and subtracting the old
-#: direction's friction put 2 F_c (up to 100 N) into the estimate. At 200 Hz its
-#: quantisation noise is about 3500 s⁻¹ times the encoder step (0.2 mm/s at 50 nm).
-REVERSAL_CUTOFF = 200.0
 
 _NO_FRICTION_GRID = np.array([0.0, 1.0, 1.0, 0.0, 1.0, 0.0, 0.0])
 _NO_FRICTION_VALUES = np.zeros((2, 1))
@@ -281,7 +272,6 @@ class ForceObserver:
             raise ValueError(f"velocity_cutoff must be positive, got {velocity_cutoff!r}")
         self.velocity_cutoff = float(velocity_cutoff)
         par[kern.PAR_BETA] = 1.0 - math.exp(-2.0 * math.pi * velocity_cutoff * sample_period)
-        par[kern.PAR_BETA_FAST] = 1.0 - math.exp(-2.0 * math.pi * REVERSAL_CUTOFF * sample_period)
         self._par = par
         self._state = np.zeros(kern.HEADER + 3 * self._ring)
         self._report = np.empty(6)
