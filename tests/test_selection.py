@@ -187,6 +187,17 @@ def test_verdict_flags_what_the_identification_cannot_vouch_for(identified) -> N
         **ident.uncertainties, "table_mass": 0.6 * ident.lumped["table_mass"]})
     assert loose.undetermined() == ("table_mass",)
     assert "undetermined-split" in verdict(loose).codes()
+    # an extra lag uncertain by more than half its value and a sample period: Kalman's timing
+    assert not ident.undetermined_lag()
+    assert "undetermined-lag" not in plain.codes()
+    tau = abs(ident.lumped["lag_time_constant"])
+    dt = ident.frf.sample_period
+    for sigma, expected in ((max(0.6 * tau, 1.2 * dt), True), (0.9 * dt, False),
+                            (0.4 * tau, False)):
+        vague = dataclasses.replace(ident, uncertainties={
+            **ident.uncertainties, "lag_time_constant": sigma})
+        assert vague.undetermined_lag() is expected
+        assert ("undetermined-lag" in verdict(vague).codes()) is expected
     # a dual-inertia model of a four-mode stage leaves modes to factors
     paper = load_preset("paper2016")
     machine = catalog_machine(paper)

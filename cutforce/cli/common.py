@@ -179,7 +179,7 @@ def load_estimator(
 
 
 #: Verdict warnings (``cutforce identify``) that make the Kalman observer's chain a guess.
-KALMAN_DOUBTS = ("undetermined-split", "chain-misses-modes")
+KALMAN_DOUBTS = ("undetermined-split", "undetermined-lag", "chain-misses-modes")
 
 
 def kalman_doubts(stage_file: StageFile) -> list[str]:

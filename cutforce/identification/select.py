@@ -203,6 +203,17 @@ class Identification:
         return tuple(name for name in ("motor_inertia", "table_mass")
                      if not self.uncertainties[name] <= limit * abs(self.lumped[name]))
 
+    def undetermined_lag(self, limit: float = UNDETERMINED_SPLIT) -> bool:
+        """Whether the extra lag τ's total σ exceeds ``limit`` times τ and one sample period.
+
+        The Kalman observer runs on the identified current response; with τ that uncertain
+        its timing is a guess, while MEDOB's timing is calibrated on the force-free sweep
+        (the study's Kalman cases fall back to it). A σ under one sample period does not
+        matter, however small τ is.
+        """
+        tau, sigma = self.lumped["lag_time_constant"], self.uncertainties["lag_time_constant"]
+        return bool(sigma > limit * abs(tau) and sigma > self.frf.sample_period)
+
     def to_stage(self, source: str = "") -> StageParameters:
         """Stage parameters of the chosen model (:meth:`FitResult.to_stage`)."""
         return self.fit.to_stage(source or f"identified from a sweep ({self.fit.spec.label()})")

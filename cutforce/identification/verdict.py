@@ -27,6 +27,10 @@ reports
       J_r or M_t uncertain by more than :data:`~.select.UNDETERMINED_SPLIT` of its value:
       the sweep does not tell how the inertia divides between motor and table, so the
       Kalman observer's chain is a guess (use MEDOB);
+  ``undetermined-lag``
+      the extra lag τ uncertain by more than :data:`~.select.UNDETERMINED_SPLIT` of its
+      value and by more than a sample period: the Kalman observer's timing is a guess
+      (use MEDOB, whose timing is calibrated on the force-free sweep);
   ``tooth-pass-resonance``
       a resonance within :data:`TOOTH_PASS_MARGIN` of the expected tooth-pass range
       (when one is given): cutting there excites the stage, and MEDOB's error grows with
@@ -212,6 +216,13 @@ def verdict(
             f"{name} = {ident.lumped[name]:.4g} ± {ident.uncertainties[name]:.2g}: the sweep does"
             " not determine how the inertia divides between motor and table (the Kalman"
             " observer's chain is a guess there; use MEDOB)"))
+    if ident.undetermined_lag():
+        warnings.append(VerdictWarning(
+            "undetermined-lag",
+            f"extra lag τ = {ident.lumped['lag_time_constant'] * 1e6:.0f} ±"
+            f" {ident.uncertainties['lag_time_constant'] * 1e6:.0f} µs: the sweep does not"
+            " determine the current loop's extra lag (the Kalman observer's timing is a guess"
+            " there; MEDOB calibrates its own on the force-free sweep)"))
     if tooth_pass_range is not None:
         lo, hi = tooth_pass_range
         near = [r for r in ident.fit.resonances

@@ -25,7 +25,10 @@ misses something there; recorded as such), and at every speed where the identifi
 left the inertia split undetermined (J_r or M_t with σ above half its value: the chain is
 then a guess, and the force-free output need not show it: on ``family-0-16``, M_t
 6.1 ± 38 kg against 44 kg true, it preferred Kalman, which then erred by 86 N at the
-resonance against MEDOB's 30 N). Members run as independent tasks
+resonance against MEDOB's 30 N), or the extra current lag (τ with σ above half its value
+and above a sample period: the observer's timing is then a guess; on ``family-0-6``, τ
+183 ± 105 µs against 7 µs true, Kalman erred by 7.1 N above the resonance against MEDOB's
+1.5 N). Members run as independent tasks
 (:func:`cutforce.batch.map_tasks`).
 """
 
@@ -349,15 +352,16 @@ def _score(method: str, stage: StageParameters, idle: list, cut, machine: Machin
 
 
 def _kalman_choice(job: _Job, sweep, stages: dict[str, StageParameters], machine,
-                   band: tuple[float, float], chain_complete: bool, split_known: bool) -> str:
+                   band: tuple[float, float], chain_complete: bool, model_known: bool) -> str:
     """Which estimator the Kalman case runs: itself, or MEDOB as its fall-back.
 
-    Either fall-back also takes MEDOB where the sweep left the inertia split undetermined
-    (:meth:`~cutforce.identification.select.Identification.undetermined`).
+    Either fall-back also takes MEDOB where the sweep left the inertia split or the extra
+    lag undetermined (:meth:`~cutforce.identification.select.Identification.undetermined`,
+    :meth:`~cutforce.identification.select.Identification.undetermined_lag`).
     """
     if job.kalman_fallback == "none":
         return "kalman"
-    if not split_known:
+    if not model_known:
         return "medob"
     if job.kalman_fallback == "chain":
         return "kalman" if chain_complete else "medob"
@@ -402,7 +406,7 @@ def _run_member(job: _Job) -> tuple[MemberRecord, list[RobustnessRecord]]:
             "table_dead_time": cal.stage.table_dead_time,
         }
     chain_complete = ident.fit.spec is None or ident.fit.spec.n_extra == 0
-    split_known = not ident.undetermined()
+    model_known = not ident.undetermined() and not ident.undetermined_lag()
     stages = {"medob": medob_stage, "kalman": stage}
     reference = reference_stage(config)
     f1 = float(config.plant.chain().resonance_frequencies()[0])
@@ -423,7 +427,7 @@ def _run_member(job: _Job) -> tuple[MemberRecord, list[RobustnessRecord]]:
             if method == "kalman":
                 unguarded = errors[method]
                 used = _kalman_choice(job, sweep, stages, machine, (0.7 * tooth, cutoff),
-                                      chain_complete, split_known)
+                                      chain_complete, model_known)
                 if used == "medob":
                     errors[method] = (errors["medob"] if "medob" in errors else _score(
                         "medob", medob_stage, idle, cut, machine, job, cutoff))
@@ -512,7 +516,8 @@ def robustness_study(
         on the sweep around the tooth pass is smaller
         (:func:`~cutforce.estimation.calibration.choose_observer`); where the identified
         chain misses modes of the band; never. The first two also fall back where the
-        sweep left J_r or M_t undetermined (σ above half the value).
+        sweep left J_r or M_t undetermined (σ above half the value), or the extra lag τ
+        (σ above half of τ and above a sample period).
     first_member : int
         Index of the first member.
     serial, scheduler
