@@ -59,10 +59,11 @@ HARMONIC_GUARD = 0.05
 #: exciting a stage mode) dies away.
 DECAY = 0.5
 #: Invalid stretches up to this fraction of a revolution are bridged by the force of a
-#: revolution before (the comb sees no change there) instead of starting the comb over: in a
-#: heavy cut at low feed the table stops or reverses at every tooth and the estimate is
-#: invalid for a few milliseconds each time (the friction direction is unknown), which says
-#: nothing about the vibration the comb looks for. Longer gaps start the comb over.
+#: revolution before (the comb sees no change there) instead of starting the comb over,
+#: which needs a revolution of history: a few milliseconds without friction compensation
+#: inside a cut (the table's smoothed speed dipping under the friction map's minimum in a
+#: heavy cut at low feed) say nothing about the vibration the comb looks for. Longer gaps
+#: start the comb over.
 BRIDGE = 0.25
 
 # scalar state
