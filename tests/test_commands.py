@@ -320,7 +320,8 @@ def test_estimate_kalman_with_its_own_friction_map(chain, tmp_path):
 
 def test_estimate_kalman_warns_where_the_identification_doubted_its_chain(chain, tmp_path):
     text = chain.stage.read_text(encoding="utf-8")
-    doubt = '"[undetermined-split] table_mass = 6.1 ± 38: the sweep does not determine it"'
+    doubt = ('"[undetermined-split] table_mass = 6.1 ± 38: the sweep does not determine it",'
+             ' "[undetermined-lag] extra lag τ = 181 ± 120 µs: the sweep does not determine it"')
     assert "[undetermined-split]" not in text
     if "warnings = [" in text:
         doubted = text.replace("warnings = [", f"warnings = [{doubt}, ", 1)
@@ -333,6 +334,8 @@ def test_estimate_kalman_warns_where_the_identification_doubted_its_chain(chain,
     assert kalman.exit_code == 0, kalman.stderr
     assert "warning:" in kalman.stderr
     assert "[undetermined-split]" in kalman.stderr
+    assert "[undetermined-lag]" in kalman.stderr
+    assert "consider --method medob" in kalman.stderr
     assert "--method medob" in kalman.stderr
     medob = invoke(*args, "-o", tmp_path / "m.parquet")
     assert medob.exit_code == 0, medob.stderr

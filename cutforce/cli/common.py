@@ -199,8 +199,11 @@ def kalman_doubts(stage_file: StageFile) -> list[str]:
     for line in stage_file.identification.get("warnings", []):
         code = line[1:line.index("]")] if line.startswith("[") and "]" in line else ""
         if code in KALMAN_DOUBTS:
-            out.append(f"the identification warned {line}; the Kalman observer needs that"
-                       " chain, MEDOB (--method medob) does not")
+            if code == "undetermined-lag":
+                out.append(f"the identification warned {line}; consider --method medob")
+            else:
+                out.append(f"the identification warned {line}; the Kalman observer needs"
+                           " that chain, MEDOB (--method medob) does not")
     return out
 
 

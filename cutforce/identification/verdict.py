@@ -29,8 +29,8 @@ reports
       Kalman observer's chain is a guess (use MEDOB);
   ``undetermined-lag``
       the extra lag τ uncertain by more than :data:`~.select.UNDETERMINED_SPLIT` of its
-      value and by more than a sample period: the Kalman observer's timing is a guess
-      (use MEDOB, whose timing is calibrated on the force-free sweep);
+      value and by more than a sample period: the Kalman observer builds its model on it
+      (on the stage family MEDOB did better in such cases);
   ``tooth-pass-resonance``
       a resonance within :data:`TOOTH_PASS_MARGIN` of the expected tooth-pass range
       (when one is given): cutting there excites the stage, and MEDOB's error grows with
@@ -221,8 +221,8 @@ def verdict(
             "undetermined-lag",
             f"extra lag τ = {ident.lumped['lag_time_constant'] * 1e6:.0f} ±"
             f" {ident.uncertainties['lag_time_constant'] * 1e6:.0f} µs: the sweep does not"
-            " determine the current loop's extra lag (the Kalman observer's timing is a guess"
-            " there; MEDOB calibrates its own on the force-free sweep)"))
+            " determine the current loop's extra lag, on which the Kalman observer builds its"
+            " model (on the stage family MEDOB did better in such cases, docs/calibration.md)"))
     if tooth_pass_range is not None:
         lo, hi = tooth_pass_range
         near = [r for r in ident.fit.resonances
