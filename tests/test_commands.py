@@ -10,6 +10,7 @@ give one ``error: ...`` line naming the file, exit code 1 and no output file.
 from __future__ import annotations
 
 import math
+import tomllib
 from collections.abc import Callable
 from pathlib import Path
 from types import SimpleNamespace
@@ -19,10 +20,12 @@ import pytest
 from click.testing import CliRunner
 
 from cutforce import cli, estimation
+from cutforce.estimation.friction import stage_fingerprint
 from cutforce.evaluation import error_std, score
 from cutforce.evaluation.metrics import longest_run
 from cutforce.friction import load_friction
 from cutforce.identification import identify, save_stage
+from cutforce.identification.stage_file import read_stage_file
 from cutforce.io import save_trace
 from cutforce.machine import load_machine
 from cutforce.simulation import load_preset, simulate
@@ -316,6 +319,39 @@ def test_estimate_kalman_with_its_own_friction_map(chain, tmp_path):
     estimate = estimation.load_estimate(out).to_estimate()
     assert estimate.method == "kalman"
     assert error_std(estimate, tuple(chain.cuts[0].meta.extra["cut_window"])) < 5.0
+
+
+def test_identify_with_tooth_pass_calibrates_medob_and_the_chain_uses_it(chain, tmp_path):
+    stage = tmp_path / "calibrated.toml"
+    made = invoke("identify", chain.root / "sweep.csv", "--machine", chain.machine,
+                  "--tooth-pass", "200,400", "-o", stage)
+    assert made.exit_code == 0, made.stderr
+    assert "calibration: MEDOB" in made.output
+    text = stage.read_text(encoding="utf-8")
+    assert "[calibration]" in text
+    assert "[calibration.lag]" in text
+    read = read_stage_file(stage)
+    assert read.calibration["band"] == pytest.approx((140.0, 600.0))
+    assert read.calibration["force_free_error"] <= read.calibration["identified_error"]
+    medob = read.observer_stage("medob")
+    assert medob is read.calibrated
+    assert read.calibrated.motor_dead_time == pytest.approx(
+        tomllib.loads(text)["calibration"]["lag"]["motor_dead_time"])
+    assert read.observer_stage("kalman").motor_dead_time == read.stage.motor_dead_time
+    # the stage file without the tooth pass has no calibration: MEDOB takes the identified one
+    plain = read_stage_file(chain.stage)
+    assert plain.calibrated is None
+    assert plain.observer_stage("medob") == plain.observer_stage()
+    # cutforce friction and estimate both take MEDOB's calibrated stage: the map fits
+    fmap = tmp_path / "friction.parquet"
+    built = invoke("friction", *chain.idle, "--machine", chain.machine, "--stage", stage,
+                   "-o", fmap)
+    assert built.exit_code == 0, built.stderr
+    assert load_friction(fmap).provenance.stage_fingerprint == stage_fingerprint(medob)
+    result = invoke("estimate", chain.cut_files[0], "--machine", chain.machine, "--stage", stage,
+                    "--friction", fmap, "-o", tmp_path / "force.parquet")
+    assert result.exit_code == 0, result.stderr
+    assert "other stage parameters" not in result.stderr
 
 
 def test_estimate_kalman_warns_where_the_identification_doubted_its_chain(chain, tmp_path):

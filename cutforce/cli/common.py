@@ -163,7 +163,7 @@ def load_estimator(
 
     machine = load_machine(machine_path)
     stage_file = read_stage_file(stage_path, machine)
-    stage = stage_file.observer_stage()
+    stage = stage_file.observer_stage(method)
     if method == "kalman":
         for message in kalman_doubts(stage_file):
             warn(console, f"{stage_path}: {message}")

@@ -136,7 +136,7 @@ def friction(
 
     with fail_on_error():
         machine = load_machine(machine_path)
-        stage = load_stage(stage_path, machine)
+        stage = load_stage(stage_path, machine, method)
         if not output.parent.is_dir():
             raise FileNotFoundError(f"{output}: directory {str(output.parent)!r} does not exist")
         runs = [TraceFile(path, machine, reference=False, resample=resample) for path in idle]

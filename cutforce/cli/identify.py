@@ -22,6 +22,7 @@ from rich.table import Table
 
 from cutforce.cli.common import fail_on_error, numbers_option, resample_option, stderr
 from cutforce.estimation import read_trace
+from cutforce.estimation.calibration import Calibration, calibrate_observer, calibration_band
 from cutforce.identification import DEFAULT_COHERENCE_THRESHOLD, FitResult, save_stage
 from cutforce.identification import identify as run_identification
 from cutforce.identification.result import unit_of
@@ -31,7 +32,7 @@ from cutforce.identification.uncertainty import LUMPED
 from cutforce.identification.verdict import Verdict, verdict
 from cutforce.machine import load_machine
 
-__all__ = ["identify", "selection_table", "summary_tables", "verdict_table"]
+__all__ = ["calibration_line", "identify", "selection_table", "summary_tables", "verdict_table"]
 
 # display units at the edge: dead times in ms, everything else SI
 _DISPLAY = {"s": ("ms", 1e3)}
@@ -183,6 +184,31 @@ def verdict_table(result: Verdict) -> Table:
     return table
 
 
+def calibration_line(ident: Identification, cal: Calibration) -> str:
+    """One line: the model MEDOB was calibrated to, in which band, and by how much.
+
+    Parameters
+    ----------
+    ident : Identification
+    cal : Calibration
+        From :func:`~cutforce.estimation.calibration.calibrate_observer` on ``ident``.
+
+    Returns
+    -------
+    str
+    """
+    label = escape(ident.candidates[cal.chosen].label)
+    band = f"{cal.band[0]:.4g}–{cal.band[1]:.4g} Hz"
+    err = cal.errors[cal.chosen]
+    if cal.chosen == ident.chosen:
+        return (f"calibration: MEDOB keeps the chosen model {label}: its force-free output in"
+                f" {band} is the smallest of the equivalent models ({err:.3g} of the thrust)")
+    return (f"calibration: MEDOB uses {label} (T_a {1e3 * cal.stage.motor_dead_time:.3f} ms,"
+            f" T_b {1e3 * cal.stage.table_dead_time:.3f} ms): its force-free output in {band}"
+            f" is {err:.3g} of the thrust against {cal.identified_error:.3g} for the chosen"
+            " model, which the Kalman observer keeps")
+
+
 def _print_verdict(console: Console, result: Verdict) -> None:
     """Print the verdict: residual per octave, the model and why, the warnings."""
     console.print(verdict_table(result))
@@ -220,7 +246,11 @@ def _print_verdict(console: Console, result: Verdict) -> None:
               " as the sweep shows).")
 @click.option("--tooth-pass", "tooth_pass", callback=numbers_option("tooth-pass frequency"),
               help="Expected tooth-pass frequencies [Hz] (spindle speed × flutes / 60),"
-              " comma-separated: the verdict warns of resonances near their range.")
+              " comma-separated: the verdict warns of resonances near their range, and"
+              " MEDOB's parameters are calibrated for them (with --model auto: among the"
+              " equivalent models, the one whose MEDOB output on the force-free sweep is"
+              " smallest from 0.7 × the lowest to 1.5 × the highest, within 400–1000 Hz;"
+              " written to [calibration], which --method medob then uses).")
 @click.option("--coherence", "coherence_threshold", type=click.FloatRange(0.0, 1.0,
               min_open=True, max_open=True), default=DEFAULT_COHERENCE_THRESHOLD,
               show_default=True, help="Minimum coherence of the usable band.")
@@ -259,8 +289,14 @@ def identify(
             result = ident.fit
             judged = verdict(ident, None if tooth_pass is None
                              else (min(tooth_pass), max(tooth_pass)))
+            cal = None
+            if tooth_pass is not None:
+                try:
+                    cal = calibrate_observer(trace, ident, calibration_band(tooth_pass))
+                except ValueError as exc:  # a sweep too short for the band: no calibration
+                    stderr().print(f"warning: {sweep}: MEDOB not calibrated: {exc}")
             path = save_identification(
-                ident, output, verdict=judged,
+                ident, output, verdict=judged, calibration=cal,
                 source=f"identified from {sweep.name} ({ident.fit.spec.label()}, chosen by"
                 " validation)", sweep=str(sweep), machine=str(machine_path),
             )
@@ -268,6 +304,8 @@ def identify(
                 console.print(table)  # the residual per band is the verdict's
             console.print(selection_table(ident))
             _print_verdict(console, judged)
+            if cal is not None:
+                console.print(calibration_line(ident, cal))
         else:
             result = run_identification(
                 trace, machine, model=model, n_masses=n_masses,

@@ -15,7 +15,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -105,7 +105,7 @@ def _choices(
     methods: Sequence[str],
     lags: Sequence[bool],
     machine: Machine,
-    stage: StageParameters,
+    stages: Mapping[str, StageParameters],
 ) -> dict[tuple[str, bool], FrictionChoice | None]:
     """Return the friction map of every configuration for one trace (none without maps)."""
     if not maps:
@@ -125,7 +125,7 @@ def _choices(
                 f" with cutforce friction --method {method}{flag}, or choose --method/--lag"
             )
         settings = EstimatorSettings.for_machine(machine, method, lag, DEFAULT_DESIGN)
-        notes = check_friction(choice.friction, settings, stage, choice.label)
+        notes = check_friction(choice.friction, settings, stages[method], choice.label)
         out[(method, lag)] = dataclasses.replace(choice, note="; ".join(notes))
     return out
 
@@ -278,6 +278,8 @@ def report_command(
         stage = stage_file.observer_stage()  # with the identified chain, if any
         maps = load_friction_maps(list(friction_paths))
         use_methods, lags = _configurations(maps, methods, lag)
+        # per method: MEDOB takes the file's calibrated parameters, if it has them
+        stages = {m: stage_file.observer_stage(m) for m in use_methods}
         notes: list[str] = []
         fit = None
         if sweep_path is not None:
@@ -296,10 +298,10 @@ def report_command(
                     feed: float | None = feed_motion(trace).feed_speed
                 except ValueError:
                     feed = None
-                choices = _choices(path, feed, maps, use_methods, lags, machine, stage)
+                choices = _choices(path, feed, maps, use_methods, lags, machine, stages)
                 try:
                     cases.append(compare_cut(
-                        trace, stage, methods=use_methods, lag_settings=lags,
+                        trace, stages, methods=use_methods, lag_settings=lags,
                         friction=choices, machine=machine, design=DEFAULT_DESIGN,
                         window=window, label=path.name, flutes=flutes,
                         spindle_speed=spindle_speed if trace.meta.spindle_speed is None

@@ -36,6 +36,7 @@ What the observer's output can and cannot decide
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -50,7 +51,9 @@ from cutforce.trace import Trace
 
 __all__ = [
     "Calibration",
+    "band_cutoff",
     "calibrate_observer",
+    "calibration_band",
     "choose_observer",
     "current_model_response",
     "force_free_error",
@@ -59,6 +62,36 @@ __all__ = [
 
 #: Smoothing velocity of the Coulomb sign regressors [m/s].
 SIGN_SMOOTHING = 1e-4
+
+
+def band_cutoff(tooth_pass_frequency: float) -> float:
+    """Upper end [Hz] of where an estimate is judged: 1.5 × tooth pass, within [400, 1000] Hz.
+
+    The robustness study scores its estimates below it (its comparison low-pass), and
+    :func:`calibration_band` calibrates up to it.
+    """
+    return float(min(max(400.0, 1.5 * tooth_pass_frequency), 1000.0))
+
+
+def calibration_band(tooth_pass: Sequence[float]) -> tuple[float, float]:
+    """Band [Hz] to calibrate in for the expected tooth-pass frequencies ``tooth_pass``.
+
+    From 0.7 × the lowest to :func:`band_cutoff` of the highest: where the estimate will
+    be used (the tooth pass and the harmonics the evaluation keeps).
+
+    Parameters
+    ----------
+    tooth_pass : sequence of float
+        [Hz], spindle speed × flutes / 60.
+
+    Returns
+    -------
+    (float, float)
+    """
+    values = [float(f) for f in tooth_pass]
+    if not values or min(values) <= 0 or not all(map(math.isfinite, values)):
+        raise ValueError(f"tooth-pass frequencies must be positive and finite, got {values}")
+    return 0.7 * min(values), band_cutoff(max(values))
 
 
 @dataclass(frozen=True)

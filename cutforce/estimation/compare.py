@@ -179,7 +179,7 @@ def _crop(estimate: ForceEstimate, window: tuple[float, float], margin: float) -
 
 def compare_cut(
     trace: Trace,
-    stage: StageParameters,
+    stage: StageParameters | Mapping[str, StageParameters],
     *,
     methods: Sequence[str] = PAPER_METHODS,
     lag_settings: Sequence[bool] = (False, True),
@@ -200,8 +200,10 @@ def compare_cut(
     trace : Trace
         The logged cut; only ``trace.without_truth()`` reaches the estimators, and the
         dynamometer ``force_measured`` (if any) is used for scoring only.
-    stage : StageParameters
-        Catalog and identified parameters (the stage file; its ``chain`` for Kalman).
+    stage : StageParameters or mapping of str to StageParameters
+        Catalog and identified parameters (the stage file; its ``chain`` for Kalman), or
+        one per method (:meth:`~cutforce.identification.stage_file.StageFile.observer_stage`:
+        MEDOB's calibrated parameters).
     methods : sequence of str
         Estimators.
     lag_settings : sequence of bool
@@ -243,7 +245,8 @@ def compare_cut(
             choice = friction.get((method, lag))
             settings = EstimatorSettings.for_machine(machine, method, lag, design)
             fmap = None if choice is None else choice.friction
-            estimates.append((method, lag, estimate_force(observed, stage, fmap, settings),
+            st = stage[method] if isinstance(stage, Mapping) else stage
+            estimates.append((method, lag, estimate_force(observed, st, fmap, settings),
                               choice))
     if window is None:
         window = scoring_window([e for _, _, e, _ in estimates],

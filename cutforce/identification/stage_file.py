@@ -40,6 +40,14 @@ parameter ended on a bound)::
     [identification.parameters]            # every fitted parameter (chain masses, ...)
     [identification.uncertainties]
 
+    [calibration]    # optional (cutforce identify --tooth-pass): MEDOB's parameters
+    band = [70.0, 400.0]                    # chosen by its force-free output in this band
+    chosen = "..."                          # the model chosen, among the equivalent ones
+    force_free_error = 0.02                 # its force-free error, and the identified
+    identified_error = 0.03                 # model's
+    [calibration.stage]                     # as [stage] and [lag]
+    [calibration.lag]
+
 :func:`load_stage` returns the :class:`~cutforce.stage.StageParameters` the observers take;
 :func:`read_stage_file` returns everything. Both refuse a stage file whose catalog values
 disagree with a given machine file.
@@ -47,12 +55,13 @@ disagree with a given machine file.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
@@ -135,6 +144,29 @@ class _Lag(_Strict):
     table_dead_time: float = Field(default=0.0, ge=0, allow_inf_nan=False)
 
 
+class Calibration(Protocol):
+    """What a stage file records of a calibration.
+
+    :class:`cutforce.estimation.calibration.Calibration` is one (the estimation layer sits
+    above this one, so it is not imported here).
+    """
+
+    stage: StageParameters
+    band: tuple[float, float]
+    chosen: int
+    errors: dict[int, float]
+    identified_error: float
+
+
+class _Calibration(_Strict):
+    band: tuple[float, float]
+    chosen: str
+    force_free_error: float
+    identified_error: float
+    stage: _Stage
+    lag: _Lag = _Lag()
+
+
 class _Document(_Strict):
     format: str
     version: int
@@ -144,6 +176,7 @@ class _Document(_Strict):
     lag: _Lag = _Lag()
     uncertainty: dict[str, float] = Field(default_factory=dict)
     identification: dict[str, Any] = Field(default_factory=dict)
+    calibration: _Calibration | None = None
 
 
 @dataclass(frozen=True)
@@ -163,6 +196,12 @@ class StageFile:
         ``uncertainties`` subtables).
     path : Path or None
         The file it was read from.
+    calibrated : StageParameters or None
+        MEDOB's parameters chosen by its force-free output in the tooth-pass band
+        (``[calibration]``, written by ``cutforce identify --tooth-pass``), if any.
+    calibration : dict
+        That table's facts: band, chosen model, its and the identified model's force-free
+        error.
     """
 
     stage: StageParameters
@@ -170,9 +209,18 @@ class StageFile:
     catalog: dict[str, Any]
     identification: dict[str, Any] = field(default_factory=dict)
     path: Path | None = None
+    calibrated: StageParameters | None = None
+    calibration: dict[str, Any] = field(default_factory=dict)
 
-    def observer_stage(self) -> StageParameters:
-        """Return the stage the observers use: an identified chain carries its mechanics."""
+    def observer_stage(self, method: str | None = None) -> StageParameters:
+        """Return the stage an observer uses.
+
+        MEDOB takes the calibrated parameters when the file has them; every other method
+        (and MEDOB without them) the identified ones, an identified chain with its
+        mechanics (the Kalman observer runs on it).
+        """
+        if method == "medob" and self.calibrated is not None:
+            return self.calibrated
         if self.identification.get("model") != "chain":
             return self.stage
         return self.stage.replace(chain=self.chain())
@@ -221,7 +269,8 @@ def _table(name: str, values: dict[str, Any], comment: str = "") -> list[str]:
 
 
 def _document(result: FitResult, source: str, extra: dict[str, Any],
-              uncertainties: dict[str, float] | None = None) -> str:
+              uncertainties: dict[str, float] | None = None,
+              calibration: Calibration | None = None) -> str:
     stage = result.to_stage(source)
     values = stage.to_dict()
     unc = result.uncertainties
@@ -269,6 +318,16 @@ def _document(result: FitResult, source: str, extra: dict[str, Any],
     lines += _table("identification", ident)
     lines += _table("identification.parameters", dict(result.parameters))
     lines += _table("identification.uncertainties", dict(result.uncertainties))
+    if calibration is not None:
+        cal = calibration.stage.to_dict()
+        lines += _table("calibration", {
+            "band": [float(b) for b in calibration.band],
+            "chosen": calibration.stage.source,
+            "force_free_error": calibration.errors[calibration.chosen],
+            "identified_error": calibration.identified_error,
+        }, "MEDOB's parameters, chosen by its force-free output in the tooth-pass band")
+        lines += _table("calibration.stage", {k: cal[k] for k in _STAGE_KEYS})
+        lines += _table("calibration.lag", {k: cal[k] for k in _LAG_KEYS})
     return "\n".join(lines) + "\n"
 
 
@@ -278,6 +337,7 @@ def save_stage(
     *,
     source: str = "",
     uncertainties: dict[str, float] | None = None,
+    calibration: Calibration | None = None,
     **extra: Any,
 ) -> Path:
     """Write the stage file of an identification, atomically.
@@ -294,6 +354,9 @@ def save_stage(
     uncertainties : dict of str to float, optional
         One standard deviation to write for some ``[stage]``/``[lag]`` keys instead of the
         fit's statistical ones (the totals of a model selection).
+    calibration : Calibration, optional
+        MEDOB's calibrated parameters (:func:`~cutforce.estimation.calibration.calibrate_observer`),
+        written to ``[calibration]``.
     **extra
         Further scalar facts for ``[identification]`` (e.g. ``sweep="sweep.parquet"``).
 
@@ -302,7 +365,7 @@ def save_stage(
     Path
     """
     path = Path(path)
-    text = _document(result, source, extra, uncertainties)
+    text = _document(result, source, extra, uncertainties, calibration)
     atomic_write_text(path, text)
     return path
 
@@ -402,10 +465,25 @@ def read_stage_file(
         )
     except ValueError as exc:
         raise ValueError(f"{path}: {exc}") from None
-    return StageFile(stage, dict(doc.uncertainty), catalog, dict(doc.identification), path)
+    calibrated, facts = None, {}
+    if doc.calibration is not None:
+        cal_lag = doc.calibration.lag.model_dump()
+        cal_cc = cal_lag.pop("omega_cc")
+        try:
+            calibrated = stage.replace(
+                source=f"{stage.source}; calibrated for MEDOB: {doc.calibration.chosen}",
+                omega_cc=stage.omega_cc if cal_cc is None else cal_cc,
+                **doc.calibration.stage.model_dump(), **cal_lag,
+            )
+        except ValueError as exc:
+            raise ValueError(f"{path}: calibration: {exc}") from None
+        facts = doc.calibration.model_dump(exclude={"stage", "lag"})
+    return StageFile(stage, dict(doc.uncertainty), catalog, dict(doc.identification), path,
+                     calibrated, facts)
 
 
-def load_stage(path: str | os.PathLike[str], machine: Machine | None = None) -> StageParameters:
+def load_stage(path: str | os.PathLike[str], machine: Machine | None = None,
+               method: str | None = None) -> StageParameters:
     """Load the :class:`~cutforce.stage.StageParameters` of a stage file for the observers.
 
     Parameters
@@ -414,6 +492,9 @@ def load_stage(path: str | os.PathLike[str], machine: Machine | None = None) -> 
         The stage file.
     machine : Machine, optional
         If given, the file's catalog values must agree with it.
+    method : str, optional
+        The observer (:meth:`StageFile.observer_stage`: MEDOB takes the calibrated
+        parameters when the file has them).
 
     Returns
     -------
@@ -424,7 +505,7 @@ def load_stage(path: str | os.PathLike[str], machine: Machine | None = None) -> 
     ValueError
         See :func:`read_stage_file`.
     """
-    return read_stage_file(path, machine).observer_stage()
+    return read_stage_file(path, machine).observer_stage(method)
 
 
 def save_identification(
@@ -433,6 +514,7 @@ def save_identification(
     *,
     verdict: Verdict | None = None,
     source: str = "",
+    calibration: Calibration | None = None,
     **extra: Any,
 ) -> Path:
     """Write the stage file of a model selection, with its total uncertainties and verdict.
@@ -452,6 +534,8 @@ def save_identification(
         Its warnings are recorded.
     source : str
         Provenance text.
+    calibration : Calibration, optional
+        MEDOB's calibrated parameters, written to ``[calibration]``.
     **extra
         Further scalar facts for ``[identification]``.
 
@@ -485,4 +569,9 @@ def save_identification(
     if verdict is not None:
         facts["warnings"] = [f"[{w.code}] {w.message}" for w in verdict.warnings]
         facts["chain_complete"] = verdict.chain_complete
-    return save_stage(ident.fit, path, source=source, uncertainties=unc, **facts, **extra)
+    if calibration is not None:  # [calibration] names the model by its label
+        label = ident.candidates[calibration.chosen].label
+        calibration = dataclasses.replace(calibration,
+                                          stage=calibration.stage.replace(source=label))
+    return save_stage(ident.fit, path, source=source, uncertainties=unc,
+                      calibration=calibration, **facts, **extra)

@@ -51,7 +51,12 @@ from cutforce.estimation import (
     EstimatorSettings,
     build_friction_map,
 )
-from cutforce.estimation.calibration import calibrate_observer, choose_observer
+from cutforce.estimation.calibration import (
+    band_cutoff,
+    calibrate_observer,
+    calibration_band,
+    choose_observer,
+)
 from cutforce.evaluation import error_std
 from cutforce.identification.select import LUMPED, UNDETERMINED_SPLIT, identify_stage
 from cutforce.machine import Machine
@@ -80,7 +85,7 @@ DEFAULT_CUT_DURATION = 0.4
 
 def comparison_cutoff(tooth_pass_frequency: float) -> float:
     """Cutoff [Hz] of the comparison low-pass: 1.5 × tooth pass, within [400, 1000] Hz."""
-    return float(min(max(400.0, 1.5 * tooth_pass_frequency), 1000.0))
+    return band_cutoff(tooth_pass_frequency)
 
 
 @dataclass(frozen=True)
@@ -379,8 +384,8 @@ def _seed(seed: int, index: int, spindle_speed: float, run: int) -> int:
 
 def _band(config: StageConfig) -> tuple[float, float]:
     """Calibration band of a member: its tooth-pass range and the comparison band."""
-    tooth = [s / 60.0 * config.cutting.flutes for s in config.cutting.spindle_speeds]
-    return 0.7 * min(tooth), comparison_cutoff(max(tooth))
+    return calibration_band([s / 60.0 * config.cutting.flutes
+                             for s in config.cutting.spindle_speeds])
 
 
 def _run_member(job: _Job) -> tuple[MemberRecord, list[RobustnessRecord]]:
