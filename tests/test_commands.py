@@ -327,6 +327,13 @@ def test_identify_with_tooth_pass_calibrates_medob_and_the_chain_uses_it(chain, 
                   "--tooth-pass", "200,400", "-o", stage)
     assert made.exit_code == 0, made.stderr
     assert "calibration: MEDOB" in made.output
+    # per tooth pass: both observers' force-free output on the sweep and which to use
+    assert "which observer for which tooth pass" in made.output
+    table = made.output.split("which observer for which tooth pass", 1)[1]
+    cells = [[c.strip() for c in line.split("│")[1:-1]] for line in table.splitlines()]
+    advice = {row[0]: row[-1] for row in cells if row and row[0] in ("200", "400")}
+    assert set(advice) == {"200", "400"}
+    assert set(advice.values()) <= {"medob", "kalman"}
     text = stage.read_text(encoding="utf-8")
     assert "[calibration]" in text
     assert "[calibration.lag]" in text

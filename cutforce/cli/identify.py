@@ -21,18 +21,29 @@ from rich.markup import escape
 from rich.table import Table
 
 from cutforce.cli.common import fail_on_error, numbers_option, resample_option, stderr
-from cutforce.estimation import read_trace
-from cutforce.estimation.calibration import Calibration, calibrate_observer, calibration_band
+from cutforce.estimation import EstimatorSettings, read_trace
+from cutforce.estimation.calibration import (
+    Calibration,
+    band_cutoff,
+    calibrate_observer,
+    calibration_band,
+    choose_observer,
+)
 from cutforce.identification import DEFAULT_COHERENCE_THRESHOLD, FitResult, save_stage
 from cutforce.identification import identify as run_identification
 from cutforce.identification.result import unit_of
 from cutforce.identification.select import Identification, identify_stage
-from cutforce.identification.stage_file import save_identification
+from cutforce.identification.stage_file import StageFile, read_stage_file, save_identification
 from cutforce.identification.uncertainty import LUMPED
 from cutforce.identification.verdict import Verdict, verdict
-from cutforce.machine import load_machine
+from cutforce.machine import Machine, load_machine
+from cutforce.observers import make_observer
+from cutforce.trace import Trace
 
-__all__ = ["calibration_line", "identify", "selection_table", "summary_tables", "verdict_table"]
+__all__ = [
+    "calibration_line", "identify", "observer_table", "selection_table", "summary_tables",
+    "verdict_table",
+]  # fmt: skip
 
 # display units at the edge: dead times in ms, everything else SI
 _DISPLAY = {"s": ("ms", 1e3)}
@@ -209,6 +220,67 @@ def calibration_line(ident: Identification, cal: Calibration) -> str:
             " model, which the Kalman observer keeps")
 
 
+#: Verdict warnings after which the advice is MEDOB whatever the force-free outputs say
+#: (the robustness study's Kalman cases fall back there too).
+_KALMAN_GUESS = ("undetermined-split", "undetermined-lag")
+
+
+def observer_table(trace: Trace, machine: Machine, stage_file: StageFile,
+                   tooth_pass: list[float], judged: Verdict) -> Table:
+    """Rich table: per tooth pass, MEDOB's and Kalman's force-free output and the advice.
+
+    Both observers run as ``cutforce estimate`` would build them from the stage file just
+    written (MEDOB with its calibration, Kalman on the identified chain) over the force-free
+    sweep; the one with the smaller output in the band around a tooth pass (0.7 × it up to
+    :func:`~cutforce.estimation.calibration.band_cutoff`) errs less there
+    (:func:`~cutforce.estimation.calibration.choose_observer`, the robustness study's
+    fall-back). Where the verdict left the inertia split or the extra lag undetermined the
+    advice is MEDOB.
+
+    Parameters
+    ----------
+    trace : Trace
+        The sweep.
+    machine : Machine
+    stage_file : StageFile
+        As written by this identification.
+    tooth_pass : list of float
+        [Hz].
+    judged : Verdict
+        Its warnings.
+
+    Returns
+    -------
+    rich.table.Table
+    """
+    doubts = sorted({w.code for w in judged.warnings} & set(_KALMAN_GUESS))
+    observers, failed = {}, ""
+    for method in ("medob", "kalman"):
+        try:
+            observers[method] = make_observer(
+                method, stage_file.observer_stage(method), sample_period=trace.sample_period,
+                **EstimatorSettings.for_machine(machine, method).observer_options())
+        except ValueError as exc:  # a Kalman design the identified chain does not allow
+            failed = " ".join(str(exc).split())
+    caption = ("force-free output RMS on the sweep in the band around each tooth pass: the"
+               " smaller one errs less there")
+    if doubts:
+        caption += f"; MEDOB throughout, the verdict warned {', '.join(doubts)}"
+    if failed:
+        caption += f"; no Kalman observer: {failed}"
+    table = Table(title="which observer for which tooth pass (--method)",
+                  caption=escape(caption))
+    for name in ("tooth pass [Hz]", "band [Hz]", "MEDOB [N]", "Kalman [N]", "use"):
+        table.add_column(name, justify="right" if name != "use" else "left")
+    for f in sorted(tooth_pass):
+        band = (0.7 * f, band_cutoff(f))
+        chosen, outputs = choose_observer(observers, trace, band)
+        use = "medob" if doubts else chosen
+        table.add_row(f"{f:.4g}", f"{band[0]:.4g}–{band[1]:.4g}", f"{outputs['medob']:.3g}",
+                      f"{outputs['kalman']:.3g}" if "kalman" in outputs else "-", use)
+    return table
+
+
 def _print_verdict(console: Console, result: Verdict) -> None:
     """Print the verdict: residual per octave, the model and why, the warnings."""
     console.print(verdict_table(result))
@@ -306,6 +378,9 @@ def identify(
             _print_verdict(console, judged)
             if cal is not None:
                 console.print(calibration_line(ident, cal))
+            if tooth_pass is not None:
+                console.print(observer_table(trace, machine, read_stage_file(path, machine),
+                                             tooth_pass, judged))
         else:
             result = run_identification(
                 trace, machine, model=model, n_masses=n_masses,
