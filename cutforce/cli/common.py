@@ -35,7 +35,6 @@ if TYPE_CHECKING:
     from cutforce.stage import StageParameters
 
 __all__ = [
-    "KALMAN_DOUBTS",
     "MACHINE_HELP",
     "RESAMPLE_HELP",
     "TRACE_SUFFIXES",
@@ -178,10 +177,6 @@ def load_estimator(
     return EstimatorFiles(machine, stage, settings, fmap)
 
 
-#: Verdict warnings (``cutforce identify``) that make the Kalman observer's chain a guess.
-KALMAN_DOUBTS = ("undetermined-split", "undetermined-lag", "chain-misses-modes")
-
-
 def kalman_doubts(stage_file: StageFile) -> list[str]:
     """Return what the stage file's identification said against the Kalman observer.
 
@@ -193,8 +188,11 @@ def kalman_doubts(stage_file: StageFile) -> list[str]:
     Returns
     -------
     list of str
-        One sentence per recorded warning with a code in :data:`KALMAN_DOUBTS`.
+        One sentence per recorded warning with a code in
+        :data:`~cutforce.identification.verdict.KALMAN_DOUBTS`.
     """
+    from cutforce.identification.verdict import KALMAN_DOUBTS
+
     out = []
     for line in stage_file.identification.get("warnings", []):
         code = line[1:line.index("]")] if line.startswith("[") and "]" in line else ""

@@ -24,7 +24,6 @@ from cutforce.cli.common import fail_on_error, numbers_option, resample_option, 
 from cutforce.estimation import EstimatorSettings, read_trace
 from cutforce.estimation.calibration import (
     Calibration,
-    band_cutoff,
     calibrate_observer,
     calibration_band,
     choose_observer,
@@ -35,7 +34,7 @@ from cutforce.identification.result import unit_of
 from cutforce.identification.select import Identification, identify_stage
 from cutforce.identification.stage_file import StageFile, read_stage_file, save_identification
 from cutforce.identification.uncertainty import LUMPED
-from cutforce.identification.verdict import Verdict, verdict
+from cutforce.identification.verdict import KALMAN_GUESS, Verdict, verdict
 from cutforce.machine import Machine, load_machine
 from cutforce.observers import make_observer
 from cutforce.trace import Trace
@@ -220,19 +219,14 @@ def calibration_line(ident: Identification, cal: Calibration) -> str:
             " model, which the Kalman observer keeps")
 
 
-#: Verdict warnings after which the advice is MEDOB whatever the force-free outputs say
-#: (the robustness study's Kalman cases fall back there too).
-_KALMAN_GUESS = ("undetermined-split", "undetermined-lag")
-
-
 def observer_table(trace: Trace, machine: Machine, stage_file: StageFile,
                    tooth_pass: list[float], judged: Verdict) -> Table:
     """Rich table: per tooth pass, MEDOB's and Kalman's force-free output and the advice.
 
     Both observers run as ``cutforce estimate`` would build them from the stage file just
     written (MEDOB with its calibration, Kalman on the identified chain) over the force-free
-    sweep; the one with the smaller output in the band around a tooth pass (0.7 × it up to
-    :func:`~cutforce.estimation.calibration.band_cutoff`) errs less there
+    sweep; the one with the smaller output in the band around a tooth pass
+    (:func:`~cutforce.estimation.calibration.calibration_band` of it alone) errs less there
     (:func:`~cutforce.estimation.calibration.choose_observer`, the robustness study's
     fall-back). Where the verdict left the inertia split or the extra lag undetermined the
     advice is MEDOB.
@@ -253,7 +247,7 @@ def observer_table(trace: Trace, machine: Machine, stage_file: StageFile,
     -------
     rich.table.Table
     """
-    doubts = sorted({w.code for w in judged.warnings} & set(_KALMAN_GUESS))
+    doubts = sorted({w.code for w in judged.warnings} & set(KALMAN_GUESS))
     observers, failed = {}, ""
     for method in ("medob", "kalman"):
         try:
@@ -273,7 +267,7 @@ def observer_table(trace: Trace, machine: Machine, stage_file: StageFile,
     for name in ("tooth pass [Hz]", "band [Hz]", "MEDOB [N]", "Kalman [N]", "use"):
         table.add_column(name, justify="right" if name != "use" else "left")
     for f in sorted(tooth_pass):
-        band = (0.7 * f, band_cutoff(f))
+        band = calibration_band([f])
         chosen, outputs = choose_observer(observers, trace, band)
         use = "medob" if doubts else chosen
         table.add_row(f"{f:.4g}", f"{band[0]:.4g}–{band[1]:.4g}", f"{outputs['medob']:.3g}",

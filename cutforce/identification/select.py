@@ -75,6 +75,7 @@ __all__ = [
     "UNDETERMINED_SPLIT",
     "Candidate",
     "Identification",
+    "determined",
     "excited_band",
     "identify",
     "identify_stage",
@@ -105,6 +106,22 @@ _GAP_RATIO = 1.6
 MAX_MASSES = 5
 #: Model evaluations allowed per candidate fit (steps 3 and 4 each; the refit twice that).
 CANDIDATE_NFEV = 30
+
+
+def determined(value: float, sigma: float, limit: float = UNDETERMINED_SPLIT) -> bool:
+    """Whether ``sigma`` is at most ``limit`` times ``|value|`` (NaN: not determined).
+
+    Parameters
+    ----------
+    value, sigma : float
+        An identified value and its total one standard deviation.
+    limit : float
+
+    Returns
+    -------
+    bool
+    """
+    return bool(sigma <= limit * abs(value))
 
 
 @dataclass(frozen=True)
@@ -201,7 +218,7 @@ class Identification:
         force-free calibration (the study's Kalman cases fall back to it).
         """
         return tuple(name for name in ("motor_inertia", "table_mass")
-                     if not self.uncertainties[name] <= limit * abs(self.lumped[name]))
+                     if not determined(self.lumped[name], self.uncertainties[name], limit))
 
     def undetermined_lag(self, limit: float = UNDETERMINED_SPLIT) -> bool:
         """Whether the extra lag τ's total σ exceeds ``limit`` times τ and one sample period.
@@ -212,7 +229,7 @@ class Identification:
         matter, however small τ is.
         """
         tau, sigma = self.lumped["lag_time_constant"], self.uncertainties["lag_time_constant"]
-        return bool(sigma > limit * abs(tau) and sigma > self.frf.sample_period)
+        return not determined(tau, sigma, limit) and sigma > self.frf.sample_period
 
     def to_stage(self, source: str = "") -> StageParameters:
         """Stage parameters of the chosen model (:meth:`FitResult.to_stage`)."""

@@ -50,6 +50,8 @@ from cutforce.identification.select import Identification, significant_pairs
 
 __all__ = [
     "AMBIGUOUS_SPREAD",
+    "KALMAN_DOUBTS",
+    "KALMAN_GUESS",
     "MAX_LAG_CORRELATION",
     "MISFIT_DB",
     "MISFIT_DEG",
@@ -59,6 +61,13 @@ __all__ = [
     "VerdictWarning",
     "verdict",
 ]
+
+#: Warnings after which the Kalman observer's model is a guess, whatever the force-free
+#: outputs say (the robustness study's Kalman cases fall back to MEDOB there).
+KALMAN_GUESS = ("undetermined-split", "undetermined-lag")
+#: ... and those the commands repeat when ``--method kalman`` is chosen: also a chain that
+#: leaves modes of the band to higher-mode factors.
+KALMAN_DOUBTS = (*KALMAN_GUESS, "chain-misses-modes")
 
 #: Relative distance within which a fitted resonance explains a measured one.
 MODE_MATCH = 0.05

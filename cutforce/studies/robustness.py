@@ -58,7 +58,12 @@ from cutforce.estimation.calibration import (
     choose_observer,
 )
 from cutforce.evaluation import error_std
-from cutforce.identification.select import LUMPED, UNDETERMINED_SPLIT, identify_stage
+from cutforce.identification.select import (
+    LUMPED,
+    UNDETERMINED_SPLIT,
+    determined,
+    identify_stage,
+)
 from cutforce.machine import Machine
 from cutforce.observers import make_observer
 from cutforce.simulation import StageConfig, catalog_machine, load_preset, simulate
@@ -186,7 +191,7 @@ class MemberRecord:
         A σ above it covers almost anything (``family-0-0``'s dead times once had σ = 4.4 s
         from a singular Jacobian), so the coverage is also reported without those.
         """
-        return {name: self.uncertainties[name] <= limit * abs(self.lumped[name])
+        return {name: determined(self.lumped[name], self.uncertainties[name], limit)
                 for name in LUMPED}
 
     def to_dict(self) -> dict[str, Any]:
@@ -431,7 +436,7 @@ def _run_member(job: _Job) -> tuple[MemberRecord, list[RobustnessRecord]]:
             used, unguarded = method, math.nan
             if method == "kalman":
                 unguarded = errors[method]
-                used = _kalman_choice(job, sweep, stages, machine, (0.7 * tooth, cutoff),
+                used = _kalman_choice(job, sweep, stages, machine, calibration_band([tooth]),
                                       chain_complete, model_known)
                 if used == "medob":
                     errors[method] = (errors["medob"] if "medob" in errors else _score(
