@@ -11,12 +11,18 @@ import json
 from pathlib import Path
 from types import SimpleNamespace
 
+import numpy as np
 import pytest
 from click.testing import CliRunner
 
 from cutforce import cli, simulation
 from cutforce.demo import identify_virtual_stage
-from cutforce.estimation import EstimatorSettings, build_friction_map, read_traces
+from cutforce.estimation import (
+    EstimatorSettings,
+    build_friction_map,
+    load_estimate,
+    read_traces,
+)
 from cutforce.friction import save_friction
 from cutforce.io import save_trace
 from cutforce.monitoring import read_events
@@ -142,6 +148,11 @@ def test_an_estimate_file_is_monitored_like_its_trace(files):
     assert result.exit_code == 0, result.output + result.stderr
     assert read_events(out) == [
         type(e)(**{**e.__dict__, "data": {**e.data, "file": str(est)}}) for e in expected]
+    # the friction margin goes along: in doubt only into the stop at the end of the move
+    margin = load_estimate(est).columns["friction_margin"]
+    doubt = np.flatnonzero(margin > 0.0)
+    assert doubt.size > 0
+    assert doubt[0] > 0.9 * margin.size
 
 
 def test_an_estimate_csv_without_position_warns_and_still_finds_the_breakage(files):
@@ -171,6 +182,16 @@ def test_a_bad_column_exits_1_with_one_line_and_writes_nothing(files):
     assert "column 'force', row 3" in lines[-1]
     assert not out.exists()
     assert not report.exists()
+
+
+def test_a_negative_friction_margin_exits_1_naming_the_row(files):
+    bad = files.root / "bad-margin.csv"
+    bad.write_text("time,force,valid,friction_margin\n0.0,1.0,true,0.0\n0.00005,1.0,true,0.0\n"
+                   "0.0001,1.0,true,-3.0\n")  # fmt: skip
+    result, out = monitor(files, bad)
+    assert result.exit_code == 1
+    assert "bad-margin.csv: column 'friction_margin', row 4" in result.stderr
+    assert not out.exists()
 
 
 @pytest.fixture(scope="module")

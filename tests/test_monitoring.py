@@ -294,6 +294,48 @@ def test_overload_once_per_excursion_at_the_moving_average() -> None:
     assert events[0].detected_at - events[0].time == pytest.approx(0.5e-3 - 0.5 * DT)
 
 
+def test_overload_allows_for_the_friction_margin_where_the_direction_is_in_doubt() -> None:
+    # a stop: for 5 ms the wrong direction's friction (2 F_c = 110 N) is in the estimate,
+    # and the observer says so with its margin; later a real overload during a doubt
+    t = np.arange(20000) * DT
+    force = np.full(t.size, 10.0)
+    margin = np.zeros(t.size)
+    leak = (t >= 0.3) & (t < 0.305)
+    force[leak], margin[leak] = 110.0, 110.0
+    crash = (t >= 0.7) & (t < 0.71)
+    force[crash], margin[crash] = 300.0, 110.0
+    valid = np.ones(t.size, bool)
+    blind = OverloadMonitor(100.0, 1e-3, DT).process(t, force, valid)
+    assert [round(e.time, 3) for e in blind] == [0.3, 0.7]  # without the margin: both
+    events = OverloadMonitor(100.0, 1e-3, DT).process(t, force, valid, margin)
+    assert [round(e.time, 3) for e in events] == [0.7]  # the leak is what 2 F_c explains
+    (crash_event,) = events
+    # the first window whose mean less its mean margin passes 100 N: 11 of 20 crash samples
+    assert crash_event.threshold == pytest.approx(100.0 + 11 / 20 * 110.0)
+    assert crash_event.data["friction_margin"] == pytest.approx(11 / 20 * 110.0)
+    assert crash_event.value == pytest.approx((11 * 300.0 + 9 * 10.0) / 20)
+    assert "friction margin" in crash_event.detail
+    # chunk-exact like every monitor, and a zero margin changes nothing
+    mon = OverloadMonitor(100.0, 1e-3, DT)
+    chunked = [e for a in range(0, t.size, 333)
+               for e in mon.process(t[a:a + 333], force[a:a + 333], valid[a:a + 333],
+                                    margin[a:a + 333])]  # fmt: skip
+    assert chunked == events
+    zero = OverloadMonitor(100.0, 1e-3, DT).process(t, force, valid, np.zeros(t.size))
+    assert [(e.time, e.value, e.threshold) for e in zero] == [
+        (e.time, e.value, e.threshold) for e in blind]  # fmt: skip
+
+
+def test_monitor_input_refuses_a_negative_or_missing_margin() -> None:
+    t = np.arange(10) * DT
+    for bad in (-1.0, np.nan):
+        margin = np.zeros(10)
+        margin[4] = bad
+        with pytest.raises(ValueError, match=r"friction_margin.*sample 4"):
+            MonitorInput(t, np.zeros(10), np.ones(10, bool), t, margin)
+    np.testing.assert_array_equal(MonitorInput(t, t, t > 0, t).friction_margin, 0.0)
+
+
 def test_path_ignores_dither_and_finds_reversals() -> None:
     rng = np.random.default_rng(0)
     x = np.concatenate([np.linspace(0.01, 0.02, 5000), np.linspace(0.02, 0.015, 2500)])
@@ -446,6 +488,7 @@ def test_monitor_input_reads_only_the_logged_table_position() -> None:
         force = np.ones(n)
         valid = np.ones(n, bool)
         delay_samples = 2
+        friction_margin = np.full(n, 3.0)
 
         def __len__(self) -> int:
             return n
@@ -454,6 +497,7 @@ def test_monitor_input_reads_only_the_logged_table_position() -> None:
     np.testing.assert_array_equal(data.force[2:], 1.0)  # the estimate, never force_true
     assert not data.valid[:2].any()  # no position known yet
     np.testing.assert_array_equal(data.table_position[2:], trace.table_position[:-2])
+    np.testing.assert_array_equal(data.friction_margin, 3.0)  # the estimate's, unshifted
 
 
 def test_a_saved_teach_in_loads_with_the_same_band_and_refuses_other_bins(tmp_path) -> None:

@@ -273,6 +273,51 @@ def test_estimate_with_friction_map_on_a_cut(moving_setup):
     assert err < 1.0
 
 
+def test_friction_margin_where_the_table_stops_faster_than_the_direction_velocity(
+    moving_setup,
+):
+    stage, fmap, trace = moving_setup
+    obs = make_observer("medob", stage, friction=fmap)
+    est = obs.estimate(trace)
+    obs.reset()
+    motion = obs.process_detailed(trace.current, trace.motor_angle, trace.table_position,
+                                  motion=True)  # fmt: skip
+    np.testing.assert_array_equal(motion.margin, est.friction_margin)
+    # the same definition computed another way: scipy's first-order filter at 200 Hz on the
+    # aligned position's differences, the map's lookup of both directions
+    pos, vs = motion.position, motion.velocity
+    beta = 1.0 - math.exp(-2.0 * math.pi * 200.0 * DT)
+    step = np.diff(pos, prepend=pos[0]) / DT
+    fast = scipy.signal.lfilter([beta], [1.0, beta - 1.0], step)
+    doubt = est.valid & (fast * np.sign(vs) < 0.5 * np.abs(vs))
+    both = [fmap.lookup(np.clip(pos, *fmap.coverage(d)), d) for d in (1, -1)]
+    expected = np.where(doubt, np.abs(both[0] - both[1]), 0.0)
+    np.testing.assert_allclose(est.friction_margin, expected, rtol=1e-9, atol=1e-9)
+    # in doubt only into the two stops (0.02 m/s braked at 1 m/s²: the 20 Hz velocity lags
+    # 8 ms), at about 2 F_c there (the bench's F+ − F− is 48.6–61.4 N, the map's is binned);
+    # zero in steady feed, at rest and in start-up
+    runs = np.flatnonzero(np.diff(np.r_[0, doubt.astype(int), 0]))
+    assert len(runs) == 4, runs * DT
+    assert 45.0 < est.friction_margin.max() < 62.0
+    steady = est.valid & (np.abs(vs) > 0.019)
+    assert steady.sum() > 2000
+    assert not est.friction_margin[steady].any()
+    # without a map nothing is subtracted and nothing is in doubt
+    assert make_observer("medob", stage).estimate(trace).friction_margin is None
+    # the Kalman observer says the same at the same stops, in any chunking
+    kalman = make_observer("kalman", stage, friction=fmap)
+    k_est = kalman.estimate(trace)
+    k_doubt = k_est.friction_margin > 0
+    assert abs(int(k_doubt.sum()) - int(doubt.sum())) <= 0.1 * doubt.sum()
+    kalman.reset()
+    parts = []
+    for a in range(0, len(trace), 1234):
+        kalman.process(trace.current[a:a + 1234], trace.motor_angle[a:a + 1234],
+                       trace.table_position[a:a + 1234])  # fmt: skip
+        parts.append(kalman.margin_)
+    np.testing.assert_array_equal(np.concatenate(parts), k_est.friction_margin)
+
+
 # -- interface ---------------------------------------------------------------------------
 def test_estimate_fields_delay_and_startup():
     n = 400

@@ -301,7 +301,8 @@ def test_streamed_files_read_back_what_the_batch_writer_writes(bench, tmp_path, 
         for chunk in split(bench.cut, [999, 1]):
             writer.write(estimator.process(chunk))
     a, b = load_estimate(batch), load_estimate(writer.path)
-    assert list(a.columns) == list(b.columns) == ["time", "force", "force_measured", "valid"]
+    assert list(a.columns) == list(b.columns) == ["time", "force", "force_measured", "valid",
+                                                  "friction_margin"]  # fmt: skip
     for name in a.columns:
         np.testing.assert_array_equal(a.columns[name], b.columns[name], err_msg=name)
     np.testing.assert_array_equal(b.columns["force"], estimate.force)
@@ -316,7 +317,8 @@ def test_csv_estimates_are_plain_text_that_reads_back_exactly(tmp_path):
     n = values.size
     estimate = SimpleNamespace(time=np.arange(n) * 5e-5, force=values, force_measured=values[::-1],
                                valid=np.arange(n) % 2 == 0, method="medob", delay=7.5e-4,
-                               sample_period=5e-5, lpf_sos=np.zeros((2, 6)))
+                               sample_period=5e-5, lpf_sos=np.zeros((2, 6)),
+                               friction_margin=None)
     path = write_estimate(estimate, tmp_path / "f.csv")  # type: ignore[arg-type]
     lines = path.read_text().splitlines()
     assert lines[0] == "time,force,force_measured,valid"  # no quotes
@@ -347,7 +349,7 @@ def test_csv_rows_are_the_bytes_of_pyarrows_csv_writer_in_any_batching(tmp_path,
                "force_measured": np.where(rng.random(n) < 0.1, np.nan, rng.normal(0, 1, n)),
                "valid": rng.random(n) < 0.9}  # fmt: skip
     estimate = SimpleNamespace(**columns, method="medob", delay=0.0, sample_period=5e-5,
-                               lpf_sos=np.zeros((1, 6)))
+                               lpf_sos=np.zeros((1, 6)), friction_margin=None)
     monkeypatch.setattr(estimates, "_CSV_BATCH_ROWS", 97)  # batches inside a chunk
     path = write_estimate(estimate, tmp_path / "f.csv")  # type: ignore[arg-type]
     expected = io.BytesIO()
@@ -363,7 +365,8 @@ def test_csv_estimates_read_with_pandas(tmp_path):
     values = np.array([0.1, 1e-5, np.nan, 0.30000000000000004])
     estimate = SimpleNamespace(time=np.arange(4) * 1.0, force=values, force_measured=None,
                                valid=np.array([True, False, True, True]), method="medob",
-                               delay=0.0, sample_period=1.0, lpf_sos=np.zeros((1, 6)))
+                               delay=0.0, sample_period=1.0, lpf_sos=np.zeros((1, 6)),
+                               friction_margin=None)
     path = write_estimate(estimate, tmp_path / "f.csv")  # type: ignore[arg-type]
     frame = pandas.read_csv(path, float_precision="round_trip")
     np.testing.assert_array_equal(frame["force"].to_numpy(), values)

@@ -15,6 +15,11 @@ One row per input sample, columns:
     False during the observer's start-up and where friction compensation is undefined
     (slower than the map's speed range, and the LPF settling after it switches). The
     ``force`` value is written there as well; use ``valid`` to select.
+``friction_margin`` [N]
+    with a friction map: how far the friction compensation may be off because the
+    direction of motion is in doubt (into a stop, an overshoot and its return), 0 almost
+    everywhere (:attr:`~cutforce.observers.ForceEstimate.friction_margin`); ``cutforce
+    monitor`` allows for it in the overload limit.
 
 CSV: a header line and one row per sample, nothing else (floats as the shortest text that
 reads back exactly, ``nan``, ``true``/``false``; formatted by pyarrow as its CSV writer
@@ -110,6 +115,8 @@ class EstimateWriter:
         if estimate.force_measured is not None:
             columns["force_measured"] = estimate.force_measured
         columns["valid"] = estimate.valid.astype(bool)
+        if estimate.friction_margin is not None:
+            columns["friction_margin"] = estimate.friction_margin
         if self._names is None:
             self._open(estimate, list(columns))
         elif list(columns) != self._names:
@@ -136,7 +143,8 @@ class EstimateWriter:
                 "delay": estimate.delay,
                 "sample_period": estimate.sample_period,
                 "lpf_sos": estimate.lpf_sos.tolist(),
-                "units": {"time": "s", "force": "N", "force_measured": "N", "valid": "bool"},
+                "units": {"time": "s", "force": "N", "force_measured": "N", "valid": "bool",
+                          "friction_margin": "N"},
                 "version": __version__,
                 **self.meta,
             }
@@ -239,7 +247,8 @@ class EstimateFile:
     Parameters
     ----------
     columns : dict of str to ndarray
-        ``time``, ``force``, optionally ``force_measured`` (float64) and ``valid`` (bool).
+        ``time``, ``force``, optionally ``force_measured`` and ``friction_margin`` (float64),
+        and ``valid`` (bool).
     meta : dict
         The Parquet provenance (empty for CSV).
     path : Path
@@ -265,6 +274,7 @@ class EstimateFile:
             sample_period=float(self.meta["sample_period"]),
             status=np.where(valid, 0, 1).astype(np.uint8),
             lpf_sos=np.asarray(self.meta["lpf_sos"], dtype=float),
+            friction_margin=self.columns.get("friction_margin"),
         )
 
 

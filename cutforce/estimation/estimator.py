@@ -132,6 +132,7 @@ class StreamingEstimator:
             sample_period=observer.sample_period,
             status=out.status,
             lpf_sos=observer.lpf_sos,
+            friction_margin=out.margin,
         )
 
     def finish(self) -> int:

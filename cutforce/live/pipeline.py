@@ -348,7 +348,8 @@ class LivePipeline:
         if not self.monitors:
             return []
         # a sample without a finite force is an invalid one with force 0 (MonitorInput)
-        chunk = MonitorInput(estimate.time, estimate.force, estimate.valid, position)
+        chunk = MonitorInput(estimate.time, estimate.force, estimate.valid, position,
+                             estimate.friction_margin)  # fmt: skip
         out = []
         for monitor in self.monitors:
             try:

@@ -7,7 +7,8 @@
   (:func:`~cutforce.estimation.estimate_file`), the table position moved onto the
   estimate's time stamps (:func:`~cutforce.monitoring.monitor_input`);
 * an **estimate file** written by ``cutforce estimate`` (recognised by its columns ``time,
-  force[, force_measured], valid`` and, in Parquet, its provenance). An estimate file holds
+  force[, force_measured], valid[, friction_margin]`` and, in Parquet, its provenance;
+  without ``friction_margin`` the overload limit allows for none). An estimate file holds
   no table position, which the monitors need twice: the tooth detectors judge only in
   steady feed, and envelopes, air cut and wear are aligned along the path. It is taken,
   in this order, from
@@ -48,8 +49,9 @@ from cutforce.stage import StageParameters
 __all__ = ["ESTIMATE_COLUMNS", "MonitorFile", "is_estimate_file", "read_monitor_input"]
 
 ESTIMATE_COLUMNS: frozenset[str] = frozenset({"time", "force", "valid"})
-"""Columns every estimate file has (``force_measured`` and ``table_position`` may join)."""
-_OPTIONAL = frozenset({"force_measured", "table_position"})
+"""Columns every estimate file has (``force_measured``, ``friction_margin`` and
+``table_position`` may join)."""
+_OPTIONAL = frozenset({"force_measured", "friction_margin", "table_position"})
 #: Stand-in feed of a part without a path [m/s] (any constant: only steadiness is judged).
 _STAND_IN_FEED = 1e-3
 
@@ -98,7 +100,8 @@ def is_estimate_file(path: str | os.PathLike[str]) -> bool:
     """Whether a file is an estimate written by ``cutforce estimate`` (its columns).
 
     Parquet with the estimate provenance, or a ``.csv``/``.parquet`` whose columns are
-    :data:`ESTIMATE_COLUMNS` plus optionally ``force_measured`` and ``table_position``.
+    :data:`ESTIMATE_COLUMNS` plus optionally ``force_measured``, ``friction_margin`` and
+    ``table_position``.
     A file that cannot be read is not one (the trace reader then names the problem).
 
     Parameters
@@ -189,7 +192,14 @@ def _from_estimate(path: Path, machine: Machine) -> MonitorFile:
     if not est.meta:
         warnings.append(f"{path}: a CSV estimate has no recorded delay: detection times"
                         " lack the estimator's delay")  # fmt: skip
-    data = MonitorInput(time, force, valid, position)
+    margin = None
+    if "friction_margin" in cols:
+        margin = np.asarray(cols["friction_margin"], dtype=np.float64)
+        if not np.all(margin >= 0.0):
+            row = int(np.argmax(~(margin >= 0.0))) + 2
+            raise ValueError(f"{path}: column 'friction_margin', row {row}: {margin[row - 2]!r}"
+                             " is not a margin >= 0 [N]")  # fmt: skip
+    data = MonitorInput(time, force, valid, position, margin)
     return MonitorFile(data, delay, period, "estimate", has_path, tuple(warnings))
 
 

@@ -70,24 +70,35 @@ class MonitorInput:
         The estimator's validity flags.
     table_position : ndarray of float64
         Table position at ``time`` [m].
+    friction_margin : ndarray of float64, optional
+        How far the estimate's friction compensation may be off [N]
+        (:attr:`~cutforce.observers.ForceEstimate.friction_margin`); default 0.
     """
 
     time: NDArray
     force: NDArray
     valid: NDArray
     table_position: NDArray
+    friction_margin: NDArray | None = None
 
     def __post_init__(self) -> None:
-        for name in ("time", "force", "table_position"):
+        if self.friction_margin is None:
+            object.__setattr__(self, "friction_margin", np.zeros(np.shape(self.time)[0]))
+        for name in ("time", "force", "table_position", "friction_margin"):
             object.__setattr__(self, name, np.ascontiguousarray(getattr(self, name), np.float64))
         object.__setattr__(self, "valid", np.ascontiguousarray(self.valid, np.bool_))
         n = self.time.shape[0]
-        for name in ("force", "valid", "table_position"):
+        for name in ("force", "valid", "table_position", "friction_margin"):
             arr = getattr(self, name)
             if arr.ndim != 1 or arr.shape[0] != n:
                 raise ValueError(
                     f"monitor input {name!r} has shape {arr.shape}, expected ({n},) like time"
                 )
+        margin = self.friction_margin
+        if not np.all(margin >= 0.0):  # NaN too
+            k = int(np.argmax(~(margin >= 0.0)))
+            raise ValueError(f"monitor input 'friction_margin' must be >= 0 [N], sample {k} is"
+                             f" {margin[k]!r}")  # fmt: skip
         # a sample the monitors cannot use is an invalid one
         bad = ~(np.isfinite(self.force) & np.isfinite(self.table_position))
         if bad.any():
@@ -109,7 +120,8 @@ class MonitorInput:
     def slice(self, start: int, stop: int) -> MonitorInput:
         """Return samples ``start:stop``."""
         return MonitorInput(self.time[start:stop], self.force[start:stop],
-                            self.valid[start:stop], self.table_position[start:stop])  # fmt: skip
+                            self.valid[start:stop], self.table_position[start:stop],
+                            self.friction_margin[start:stop])  # fmt: skip
 
 
 def monitor_input(trace: Trace, estimate: ForceEstimate) -> MonitorInput:
@@ -117,7 +129,8 @@ def monitor_input(trace: Trace, estimate: ForceEstimate) -> MonitorInput:
 
     The table position is shifted by the estimator's delay so that it belongs to the
     estimate's time stamps (the first samples, before any position is known, are invalid).
-    Only the trace's ``table_position`` is read.
+    Only the trace's ``table_position`` is read; the estimate's friction margin goes
+    along.
 
     Parameters
     ----------
@@ -132,7 +145,8 @@ def monitor_input(trace: Trace, estimate: ForceEstimate) -> MonitorInput:
     if len(trace) != len(estimate):
         raise ValueError(f"trace has {len(trace)} samples, the estimate {len(estimate)}")
     pos = shift_signal(trace.table_position, estimate.delay_samples)
-    return MonitorInput(estimate.time, estimate.force, estimate.valid, pos)
+    return MonitorInput(estimate.time, estimate.force, estimate.valid, pos,
+                        estimate.friction_margin)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -281,7 +295,8 @@ class ToolMonitor:
             events.append(_delayed(event, self.delay))
         if self._overload is not None:
             events.extend(_delayed(e, self.delay) for e in
-                          self._overload.process(chunk.time, chunk.force, chunk.valid))  # fmt: skip
+                          self._overload.process(chunk.time, chunk.force, chunk.valid,
+                                                 chunk.friction_margin))  # fmt: skip
         # path coordinate at each tooth's last sample (it may be the previous chunk's last)
         idx = np.searchsorted(chunk.time, teeth.end, side="right") - 1
         s_end = np.where(idx >= 0, path[np.maximum(idx, 0)], self._last_s)

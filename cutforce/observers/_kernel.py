@@ -101,6 +101,54 @@ def friction_step(
     return fric, code, row, countdown
 
 
+#: The friction direction is in doubt where the table velocity smoothed at this cutoff [Hz]
+#: (first order; it lags 0.8 ms where the 20 Hz direction velocity lags 8 ms) ...
+MARGIN_CUTOFF = 200.0
+#: ... runs slower than this fraction of the direction velocity, in its direction: the
+#: table decelerates into a stop, overshoots and returns, or stalls, before the direction
+#: velocity has followed. A cut at a stage resonance or a heavy cut at low feed (the table
+#: stops or steps back with every tooth) is in doubt for parts of each tooth too.
+MARGIN_RATIO = 0.5
+#: Layout of the margin's state: samples seen, last aligned position, fast velocity.
+MARGIN_STATE = 3
+
+
+@numba.njit(cache=True)
+def margin_kernel(
+    position, velocity, status, fgrid, fvals, mstate, beta, inv_dt, out
+):  # pragma: no cover - compiled
+    """Friction-direction margin [N] per sample (:attr:`ForceEstimate.friction_margin`).
+
+    ``position`` and ``velocity`` are the aligned table position and the direction velocity
+    the observer used (its auxiliary outputs). Where the sample is valid and the fast
+    velocity (``beta``: first order at :data:`MARGIN_CUTOFF`) is in doubt
+    (:data:`MARGIN_RATIO`), the margin is the difference between the friction subtracted
+    and the other direction's at that position (the other's edge value beyond its range;
+    minus the subtracted one where the map has no other direction); else 0.
+    """
+    count, last, vf = mstate[0], mstate[1], mstate[2]
+    for k in range(position.shape[0]):
+        x = position[k]
+        if count == 0.0:
+            last = x
+        vf += beta * ((x - last) * inv_dt - vf)
+        last = x
+        count += 1.0
+        vs = velocity[k]
+        margin = 0.0
+        if status[k] == OK and vs != 0.0:
+            ahead = vf if vs > 0.0 else -vf
+            if ahead < MARGIN_RATIO * abs(vs):
+                row = 0 if vs > 0.0 else 1
+                used, _ = interp_friction(fgrid, fvals, row, x)
+                other = -used
+                if fgrid[3 + 2 * (1 - row)] >= fgrid[2 + 2 * (1 - row)]:  # the other is mapped
+                    other, _ = interp_friction(fgrid, fvals, 1 - row, x)
+                margin = abs(used - other)
+        out[k] = margin
+    mstate[0], mstate[1], mstate[2] = count, last, vf
+
+
 @numba.njit(cache=True)
 def observer_kernel(
     current, motor_angle, table_position, state, par, sos, hc, fgrid, fvals,

@@ -90,6 +90,14 @@ class ForceEstimate:
     lpf_sos : ndarray, shape (order, 6)
         The observer's LPF, so that a reference can be filtered alike (its phase lag is
         part of the design response, not of ``delay``).
+    friction_margin : ndarray or None, shape (n,)
+        How far the friction compensation may be off [N] because the direction of motion
+        is in doubt: where the table slows much faster than the velocity that picks the
+        friction direction follows (into a stop, an overshoot and its return), the map's
+        friction of the other direction may be the true one; the margin is the difference
+        of the two at that position, 0 elsewhere (see
+        :data:`~cutforce.observers._kernel.MARGIN_RATIO`). None: not known (no friction
+        map, or an estimate file without it). The overload monitor allows for it.
     """
 
     time: np.ndarray
@@ -101,6 +109,7 @@ class ForceEstimate:
     sample_period: float
     status: np.ndarray
     lpf_sos: np.ndarray
+    friction_margin: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.force.shape[0])
@@ -123,12 +132,16 @@ class ObserverOutput(NamedTuple):
     position, velocity : ndarray or None, shape (n,)
         Aligned table position [m] and smoothed table velocity [m/s] per output (None
         unless asked for).
+    margin : ndarray or None, shape (n,)
+        Friction-direction margin [N] (:attr:`ForceEstimate.friction_margin`); None
+        without a friction map.
     """
 
     force: np.ndarray
     status: np.ndarray
     position: np.ndarray | None
     velocity: np.ndarray | None
+    margin: np.ndarray | None = None
 
 
 def shift_signal(x: np.ndarray, samples: int) -> np.ndarray:
@@ -274,9 +287,11 @@ class ForceObserver:
         par[kern.PAR_BETA] = 1.0 - math.exp(-2.0 * math.pi * velocity_cutoff * sample_period)
         self._par = par
         self._state = np.zeros(kern.HEADER + 3 * self._ring)
+        self._margin_state = np.zeros(kern.MARGIN_STATE)
         self._report = np.empty(6)
         self._aux = kern.empty_aux()
         self.valid_: np.ndarray = np.zeros(0, dtype=bool)
+        self.margin_: np.ndarray | None = None
 
     # -- to be provided by each method -------------------------------------------------
     def _coefficients(self) -> tuple[float, float, float, float, float]:
@@ -359,7 +374,9 @@ class ForceObserver:
     def reset(self) -> None:
         """Forget all history: the next sample is treated as the first one."""
         self._state[:] = 0.0
+        self._margin_state[:] = 0.0
         self.valid_ = np.zeros(0, dtype=bool)
+        self.margin_: np.ndarray | None = None
 
     def _run(
         self,
@@ -367,7 +384,7 @@ class ForceObserver:
         motor_angle: np.ndarray,
         table_position: np.ndarray,
         aux: bool = False,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
         cur = np.ascontiguousarray(current, dtype=np.float64)
         mot = np.ascontiguousarray(motor_angle, dtype=np.float64)
         tab = np.ascontiguousarray(table_position, dtype=np.float64)
@@ -379,7 +396,7 @@ class ForceObserver:
             )
         force = np.empty(n)
         status = np.empty(n, dtype=np.uint8)
-        if aux:
+        if aux or self.friction is not None:  # the margin needs the motion
             pos, vel = np.empty(n), np.empty(n)
         else:
             pos = vel = self._aux
@@ -392,8 +409,15 @@ class ForceObserver:
         if saved is not None and (report[0] > 0 or report[3] > 0):
             self._state[:] = saved  # a refused chunk leaves the observer unchanged
             raise ValueError(self._coverage_message(report))
+        margin = None
+        if self.friction is not None:
+            margin = np.empty(n)
+            beta = 1.0 - math.exp(-2.0 * math.pi * kern.MARGIN_CUTOFF * self.sample_period)
+            kern.margin_kernel(pos, vel, status, self._fgrid, self._fvals, self._margin_state,
+                               beta, 1.0 / self.sample_period, margin)  # fmt: skip
         self.valid_ = status == kern.OK
-        return force, status, pos, vel
+        self.margin_ = margin
+        return force, status, pos, vel, margin
 
     def _kernel(
         self,
@@ -447,7 +471,8 @@ class ForceObserver:
         -------
         ndarray, shape (n,)
             Force [N]; sample k describes t_k − ``delay``. The validity of the chunk is in
-            ``valid_``.
+            ``valid_``, its friction-direction margin in ``margin_``
+            (:attr:`ForceEstimate.friction_margin`).
 
         Raises
         ------
@@ -480,8 +505,10 @@ class ForceObserver:
         -------
         ObserverOutput
         """
-        force, status, pos, vel = self._run(current, motor_angle, table_position, aux=motion)
-        return ObserverOutput(force, status, pos if motion else None, vel if motion else None)
+        force, status, pos, vel, margin = self._run(current, motor_angle, table_position,
+                                                    aux=motion)  # fmt: skip
+        return ObserverOutput(force, status, pos if motion else None, vel if motion else None,
+                              margin)  # fmt: skip
 
     def estimate(self, trace: Trace) -> ForceEstimate:
         """Batch estimate of a whole trace: :meth:`reset` and one :meth:`process` call.
@@ -497,8 +524,9 @@ class ForceObserver:
         """
         self._check_period(trace)
         self.reset()
-        force, status, _, _ = self._run(trace.current, trace.motor_angle, trace.table_position)
-        return self._package(trace, force, status)
+        force, status, _, _, margin = self._run(trace.current, trace.motor_angle,
+                                                trace.table_position)  # fmt: skip
+        return self._package(trace, force, status, margin)
 
     def _check_period(self, trace: Trace) -> None:
         if not math.isclose(trace.sample_period, self.sample_period, rel_tol=1e-9):
@@ -507,7 +535,9 @@ class ForceObserver:
                 f" {self.sample_period:g} s"
             )
 
-    def _package(self, trace: Trace, force: np.ndarray, status: np.ndarray) -> ForceEstimate:
+    def _package(
+        self, trace: Trace, force: np.ndarray, status: np.ndarray, margin: np.ndarray | None
+    ) -> ForceEstimate:
         shift = self.delay_samples
         measured = (
             None if trace.force_measured is None else shift_signal(trace.force_measured, shift)
@@ -522,6 +552,7 @@ class ForceObserver:
             sample_period=self.sample_period,
             status=status,
             lpf_sos=self.lpf_sos,
+            friction_margin=margin,
         )
 
     def __repr__(self) -> str:

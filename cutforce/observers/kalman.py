@@ -51,7 +51,7 @@ from cutforce.models.chain import MultiMassChain
 from cutforce.models.current import lag_state_space
 from cutforce.models.statespace import StateSpace
 from cutforce.observers import _kalman_kernel as kk
-from cutforce.observers._kernel import ring_length
+from cutforce.observers._kernel import MARGIN_STATE, ring_length
 from cutforce.observers.base import ForceObserver
 from cutforce.observers.lag import NO_ALIGNMENT, alignment
 from cutforce.stage import StageParameters
@@ -564,9 +564,11 @@ class KalmanObserver(ForceObserver):
             friction, velocity_cutoff,
         )
         self._state = np.zeros(kk.state_length(n, self._ring))
+        self._margin_state = np.zeros(MARGIN_STATE)
         self._report = np.empty(6)
         self._aux = kk.empty_aux()
         self.valid_: np.ndarray = np.zeros(0, dtype=bool)
+        self.margin_: np.ndarray | None = None
 
     def _settling_samples(self) -> int:
         """Return the samples until the design step response stays within 1e-3 of 1."""
