@@ -120,7 +120,9 @@ def estimate(
     """Estimate the cutting force of each TRACE and write it with its time stamps.
 
     Output columns: time [s] (when the force acted, the estimator's delay removed), force
-    [N], force_measured [N] (if the trace has a reference), valid (bool). Several TRACEs
+    [N], force_measured [N] (if the trace has a reference), valid (bool), friction_margin
+    [N] (how far the friction subtracted may be off where the direction of motion is in
+    doubt, 0 elsewhere). Several TRACEs
     write OUT/<stem>.force.<format>, as tasks on a local dask cluster (one worker process
     per core), on --scheduler, or with --serial one after another: the results are
     identical. A failing TRACE is reported (exit code 1); the others are still written.
