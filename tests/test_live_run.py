@@ -206,6 +206,8 @@ def test_a_udp_source_and_ctrl_c_ends_cleanly_with_everything_archived(demo, tmp
     np.testing.assert_allclose(run.estimate.column("time").to_numpy(), batch.time, atol=1e-9)
     np.testing.assert_allclose(run.estimate.column("force").to_numpy(), batch.force,
                                rtol=1e-4, atol=1e-3)
+    np.testing.assert_allclose(run.estimate.column("friction_margin").to_numpy(),
+                               batch.friction_margin, rtol=1e-6)  # float32 in the archive
 
 
 # -- in this process (a run in a thread) -----------------------------------------------------

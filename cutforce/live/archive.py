@@ -3,7 +3,8 @@
 A run writes into its own folder (``DIR/<start time>/``)::
 
     run.json                  what ran: command, machine, stage, friction, source, process
-    estimate/                 time [s], force [N], valid, table_position [m], stream
+    estimate/                 time [s], force [N], valid, friction_margin [N],
+                              table_position [m], stream
     events/                   time, kind, severity, value, threshold, detail, detected_at,
                               data (JSON), stream
     breaks/                   time [s], reason, stream   (where continuity broke)
@@ -59,7 +60,7 @@ MERGE_FILES = 120
 
 ESTIMATE_SCHEMA = pa.schema([
     ("time", pa.float64()), ("force", pa.float32()), ("valid", pa.bool_()),
-    ("table_position", pa.float64()), ("stream", pa.int32()),
+    ("friction_margin", pa.float32()), ("table_position", pa.float64()), ("stream", pa.int32()),
 ])  # fmt: skip
 EVENT_SCHEMA = pa.schema([
     ("time", pa.float64()), ("kind", pa.string()), ("severity", pa.string()),
@@ -240,11 +241,13 @@ class Archive:
         self.closed = False
 
     def add_estimate(self, time: np.ndarray, force: np.ndarray, valid: np.ndarray,
-                     table_position: np.ndarray, stream: int) -> None:
-        """Append estimate rows (one stream number for all)."""
+                     table_position: np.ndarray, stream: int,
+                     friction_margin: np.ndarray | None = None) -> None:  # fmt: skip
+        """Append estimate rows (one stream number for all; the margin 0 if not given)."""
         n = time.shape[0]
+        margin = np.zeros(n) if friction_margin is None else friction_margin
         self.estimate.append({"time": time, "force": force, "valid": valid,
-                              "table_position": table_position,
+                              "friction_margin": margin, "table_position": table_position,
                               "stream": np.full(n, stream, dtype=np.int32)})  # fmt: skip
         self.maybe_flush()
 

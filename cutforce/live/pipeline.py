@@ -271,7 +271,7 @@ class LivePipeline:
         self.view.append(estimate.time, estimate.force, estimate.valid)
         if self.archive is not None:
             self.archive.add_estimate(estimate.time, estimate.force, estimate.valid, position,
-                                      self.stream)  # fmt: skip
+                                      self.stream, estimate.friction_margin)  # fmt: skip
         self._last_entered = block.entered
         return self._monitor(estimate, position)
 
