@@ -254,8 +254,8 @@ def test_estimate_writes_time_force_reference_valid(chain, tmp_path):
     assert result.stderr == ""
     assert invoke(*estimate_args(chain, chain.cut_files[0]), "-o", parquet).exit_code == 0
     written = estimation.load_estimate(csv).columns
-    assert list(written) == ["time", "force", "force_measured", "valid"]
-    assert csv.read_text().splitlines()[0] == "time,force,force_measured,valid"
+    assert list(written) == ["time", "force", "force_measured", "valid", "friction_margin"]
+    assert csv.read_text().splitlines()[0] == "time,force,force_measured,valid,friction_margin"
     back = estimation.load_estimate(parquet)
     for name, values in written.items():  # CSV and Parquet hold the same numbers
         np.testing.assert_array_equal(values, back.columns[name])
@@ -267,6 +267,7 @@ def test_estimate_writes_time_force_reference_valid(chain, tmp_path):
     np.testing.assert_allclose(estimate.time, cut.time - estimate.delay, atol=1e-12)
     np.testing.assert_array_equal(estimate.force_measured[15:], cut.force_measured[:-15])
     assert 0.8 < estimate.valid.mean() < 1.0
+    np.testing.assert_array_equal(estimate.friction_margin, written["friction_margin"])
     # the paper's metric, on the full-engagement window and over the valid span
     cut_error = error_std(estimate, tuple(cut.meta.extra["cut_window"]))
     _, peak, span_error = score(estimate)
