@@ -36,6 +36,16 @@ def test_every_member_speed_and_method_is_scored_both_ways(result) -> None:
         assert r.ratio == pytest.approx(r.error_identified / r.error_reference)
     speeds = sorted({r.tooth_pass_frequency / r.first_resonance for r in result.records})
     assert speeds == pytest.approx([0.35, 0.8, 1.0, 1.4], rel=0.02)
+    # the Kalman cases say what the fall-back compared, and it ran the smaller one (or,
+    # without a comparison, MEDOB for an undetermined split or lag)
+    for r in result.records:
+        if r.method == "medob":
+            assert r.force_free == {}
+        elif r.force_free:
+            assert set(r.force_free) == {"kalman", "medob"}
+            assert r.estimator == min(r.force_free, key=r.force_free.__getitem__)
+        else:
+            assert r.estimator == "medob"
 
 
 def test_member_record_carries_identification_against_truth(result) -> None:

@@ -117,6 +117,10 @@ class RobustnessRecord:
         Error std [N] with identified (and calibrated) parameters and with the truth.
     error_unguarded : float
         Kalman on the identified chain without the fall-back [N] (NaN for MEDOB).
+    force_free : dict of str to float
+        What the fall-back compared: each observer's output [N] on the force-free sweep in
+        the band around this tooth pass (:func:`choose_observer`); empty where it did not
+        ask (MEDOB cases, an undetermined split or lag, another fall-back rule).
     """
 
     member: str
@@ -130,6 +134,7 @@ class RobustnessRecord:
     error_identified: float
     error_reference: float
     error_unguarded: float = math.nan
+    force_free: dict[str, float] = field(default_factory=dict)
 
     @property
     def ratio(self) -> float:
@@ -361,24 +366,27 @@ def _score(method: str, stage: StageParameters, idle: list, cut, machine: Machin
                      cutoff=cutoff)
 
 
-def _kalman_choice(job: _Job, sweep, stages: dict[str, StageParameters], machine,
-                   band: tuple[float, float], chain_complete: bool, model_known: bool) -> str:
-    """Which estimator the Kalman case runs: itself, or MEDOB as its fall-back.
+def _kalman_choice(
+    job: _Job, sweep, stages: dict[str, StageParameters], machine, band: tuple[float, float],
+    chain_complete: bool, model_known: bool,
+) -> tuple[str, dict[str, float]]:  # fmt: skip
+    """Which estimator the Kalman case runs (itself, or MEDOB as its fall-back), and why.
 
     Either fall-back also takes MEDOB where the sweep left the inertia split or the extra
     lag undetermined (:meth:`~cutforce.identification.select.Identification.undetermined`,
-    :meth:`~cutforce.identification.select.Identification.undetermined_lag`).
+    :meth:`~cutforce.identification.select.Identification.undetermined_lag`). The second
+    item holds the force-free outputs compared (empty if none were).
     """
     if job.kalman_fallback == "none":
-        return "kalman"
+        return "kalman", {}
     if not model_known:
-        return "medob"
+        return "medob", {}
     if job.kalman_fallback == "chain":
-        return "kalman" if chain_complete else "medob"
+        return ("kalman" if chain_complete else "medob"), {}
     observers = {m: make_observer(m, stages[m], sample_period=sweep.sample_period,
                                   **_options(m, stages[m], machine, job))
                  for m in ("kalman", "medob")}
-    return choose_observer(observers, sweep, band)[0]
+    return choose_observer(observers, sweep, band)
 
 
 def _seed(seed: int, index: int, spindle_speed: float, run: int) -> int:
@@ -433,17 +441,18 @@ def _run_member(job: _Job) -> tuple[MemberRecord, list[RobustnessRecord]]:
         for method in job.methods:
             errors[method] = _score(method, stages[method], idle, cut, machine, job, cutoff)
             ref = _score(method, reference, idle, cut, machine, job, cutoff)
-            used, unguarded = method, math.nan
+            used, unguarded, compared = method, math.nan, {}
             if method == "kalman":
                 unguarded = errors[method]
-                used = _kalman_choice(job, sweep, stages, machine, calibration_band([tooth]),
-                                      chain_complete, model_known)
+                used, compared = _kalman_choice(job, sweep, stages, machine,
+                                                calibration_band([tooth]), chain_complete,
+                                                model_known)  # fmt: skip
                 if used == "medob":
                     errors[method] = (errors["medob"] if "medob" in errors else _score(
                         "medob", medob_stage, idle, cut, machine, job, cutoff))
             records.append(RobustnessRecord(
                 job.member, f1, float(speed), label, tooth, cutoff, method, used,
-                errors[method], ref, unguarded,
+                errors[method], ref, unguarded, dict(compared),
             ))
     truth = true_lumped(config, machine)
     member = MemberRecord(
