@@ -376,7 +376,7 @@ class ForceObserver:
         self._state[:] = 0.0
         self._margin_state[:] = 0.0
         self.valid_ = np.zeros(0, dtype=bool)
-        self.margin_: np.ndarray | None = None
+        self.margin_ = None
 
     def _run(
         self,
