@@ -452,7 +452,7 @@ def _run_member(job: _Job) -> tuple[MemberRecord, list[RobustnessRecord]]:
                         "medob", medob_stage, idle, cut, machine, job, cutoff))
             records.append(RobustnessRecord(
                 job.member, f1, float(speed), label, tooth, cutoff, method, used,
-                errors[method], ref, unguarded, dict(compared),
+                errors[method], ref, unguarded, compared,
             ))
     truth = true_lumped(config, machine)
     member = MemberRecord(
