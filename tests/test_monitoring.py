@@ -259,6 +259,21 @@ def test_a_cuts_growing_load_is_no_chatter() -> None:
     assert [e.kind for e in run(data, config=ungated)] == ["chatter"]
 
 
+@pytest.mark.parametrize(("ramp", "noise"), [(0.03, 0.2), (0.05, 0.2), (0.1, 0.05)])
+def test_a_cut_that_fades_out_over_revolutions_is_no_chatter(ramp: float, noise: float) -> None:
+    # an exit: the tooth-pass force falls linearly to nothing over 3-10 revolutions. A
+    # single comb passes the fall per revolution times the waveform, next to the tooth pass,
+    # and once little force is left that passes the spectral and once-per-revolution tests
+    # (a chatter alarm at 205-218 Hz); the double comb cancels a load that changes by the
+    # same amount every revolution
+    def fade(t):
+        a = 2.0 * np.clip((0.4 - t) / ramp, 0.0, 1.0)
+        return np.column_stack([a, a])
+
+    events = run(synthetic(0.6, amplitude=fade, noise=noise))
+    assert [e for e in events if e.kind == "chatter"] == []
+
+
 def test_a_ring_that_dies_away_is_no_chatter(monkeypatch) -> None:
     # an impact at 0.3 s rings a 1500 Hz mode down with a 20 ms time constant: narrow-band,
     # not periodic, but its energy halves from one 10 ms hop to the next

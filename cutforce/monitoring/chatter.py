@@ -6,27 +6,38 @@ A stable cut repeats every revolution, so ``c(t) = F(t) − F(t − T_rev)`` (``
 linear interpolation between samples) removes the spindle frequency and all its harmonics —
 tooth pass, runout and the forced tool vibration with them. What is left is the estimator's
 noise and, when the cut chatters, the regenerative vibration near the tool mode, at a
-frequency that is no spindle harmonic. ``c`` is band-limited to ``chatter_band``
-(2nd-order Butterworth band-pass, SOS) and its mean square taken over each hop
-(``chatter_hop``).
+frequency that is no spindle harmonic. But a cut whose load changes from one revolution to
+the next — an entry, an exit, a depth or feed step — leaks through ``c`` at its harmonics:
+over an entry ``c`` is the load's growth per revolution times the tooth-pass waveform. The
+decisions therefore run on the double comb ``c₂(t) = c(t) − c(t − T_rev) = F(t) −
+2F(t − T_rev) + F(t − 2T_rev)``, which also cancels a load that changes by the same amount
+every revolution (its response ``|1 − e^{−jωT}|² = 4 sin²(πf/f_s)`` squared: deeper
+notches at the harmonics, the same mean gain for noise and chatter between them). Both are
+band-limited to ``chatter_band`` (2nd-order Butterworth band-pass, SOS) and their mean
+squares taken over each hop (``chatter_hop``). On the stage family's low speeds, where the
+tooth pass and its first harmonics lie inside the band, the single comb's leak at entries
+and exits raised hundreds of chatter alarms an hour (docs/monitoring.md).
 
 Decision
 --------
-Hops whose energy stays below ``chatter_ratio`` times the running stable level update that
-level: the first two valid hops set it (the air feed before the cut, or the cut's start),
-the next eight that stay below average into it, and later ones move it slowly. A hop above
+Hops whose energy (double comb) stays below ``chatter_ratio`` times the running stable level
+update that level: the first two valid hops set it (the air feed before the cut, or the cut's
+start), the next eight that stay below average into it, and later ones move it slowly. A hop above
 it is a candidate — from the third valid hop on, so that a cut that chatters from its entry
 is not learned as stable (one hop alone is too uncertain a level: the air feed's noise
-varies by 4× from hop to hop). The last ``chatter_window`` band-limited comb samples are kept and
-their spectrum (Hann window, 4× zero padding, spindle harmonics left out) must show a peak
-``chatter_peak`` times the band's median level — chatter is narrow-band, noise and
-transients are not — and the hop's once-per-revolution indicator (below) must reach
-``chatter_opr``: at an entry the growing load leaks through the comb at the tooth-pass
-harmonics, and the skirt of that line, just outside its guard band, can pass the spectral
-test, but the force still repeats every revolution. Chatter is declared after
-``chatter_hops`` consecutive such hops, none with less than :data:`DECAY` of the energy of
-the one before (a ring that dies away is no chatter); its time is the start of the first,
-its frequency the peak's (parabolic interpolation on the log spectrum).
+varies by 4× from hop to hop). The last ``chatter_window`` band-limited samples of both combs
+are kept; the double comb's spectrum (Hann window, 4× zero padding, spindle harmonics left
+out) must show a peak ``chatter_peak`` times the band's median level — chatter is
+narrow-band, noise and transients are not — and the hop's once-per-revolution indicator
+(below) must reach ``chatter_opr``: at an entry the growing load leaks through the comb at
+the tooth-pass harmonics, and the skirt of that line, just outside its guard band, can pass
+the spectral test, but the force still repeats every revolution. Chatter is declared after
+``chatter_hops`` consecutive such hops, none with less than :data:`DECAY` of the single
+comb's energy of the one before (a ring that dies away is no chatter; the double comb's
+copy of a ring a revolution later is up to twice the ring, so it would look like growth);
+its time is the start of the first, its frequency the strongest line of the single comb's
+spectrum (parabolic interpolation on the log spectrum: the double comb's response would
+favour the members of the chatter family that lie halfway between spindle harmonics).
 
 Once per revolution
 -------------------
@@ -54,13 +65,14 @@ __all__ = ["BRIDGE", "DECAY", "HARMONIC_GUARD", "ChatterMonitor"]
 #: Half-width of the bands around spindle harmonics left out of the chatter peak search, as
 #: a fraction of the spindle frequency (at least two bins of the spectrum).
 HARMONIC_GUARD = 0.05
-#: A candidate hop with less than this fraction of the previous candidate's energy ends the
-#: run: chatter grows or holds; a ring that halves within a hop (the tool's first contact
-#: exciting a stage mode) dies away.
+#: A candidate hop with less than this fraction of the previous candidate's energy (single
+#: comb) ends the run: chatter grows or holds; a ring that halves within a hop (the tool's
+#: first contact exciting a stage mode) dies away.
 DECAY = 0.5
-#: Invalid stretches up to this fraction of a revolution are bridged by the force of a
-#: revolution before (the comb sees no change there) instead of starting the comb over,
-#: which needs a revolution of history: a few milliseconds without friction compensation
+#: Invalid stretches up to this fraction of a revolution are bridged by the force the two
+#: revolutions before predict, ``2F(t − T) − F(t − 2T)`` (the double comb sees no change
+#: there), instead of starting the combs over, which needs two revolutions of history: a
+#: few milliseconds without friction compensation
 #: inside a cut (the table's smoothed speed dipping under the friction map's minimum in a
 #: heavy cut at low feed) say nothing about the vibration the comb looks for. Longer gaps
 #: start the comb over.
@@ -68,11 +80,11 @@ BRIDGE = 0.25
 
 # scalar state
 (S_N, S_PTR, S_HOP_N, S_HOP_E, S_HOP_C, S_HOP_F, S_HOP_FF, S_HOP_BAD, S_HOP_T0, S_SETTLE,
- S_BASE, S_BASE_N, S_LAST_BAD, S_SNAP, S_GAP) = range(15)  # fmt: skip
-N_STATE = 15
+ S_BASE, S_BASE_N, S_LAST_BAD, S_SNAP, S_GAP, S_HOP_E1) = range(16)  # fmt: skip
+N_STATE = 16
 # hop records
-H_T0, H_T1, H_ENERGY, H_BASE, H_OPR, H_CAND, H_BAD = range(7)
-N_HOP = 7
+H_T0, H_T1, H_ENERGY, H_BASE, H_OPR, H_CAND, H_BAD, H_ENERGY1 = range(8)
+N_HOP = 8
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -92,19 +104,22 @@ def chatter_kernel(
     a_base = 1.0 / par[3]
     bridge = par[4]
     n_ring = ring.shape[0]
-    n_snap = snap_ring.shape[0]
+    n_snap = snap_ring.shape[1]
     # the band-pass (order 2: two biquads) in locals for the loop
     b00, b01, b02, a01, a02 = sos[0, 0], sos[0, 1], sos[0, 2], sos[0, 4], sos[0, 5]
     b10, b11, b12, a11, a12 = sos[1, 0], sos[1, 1], sos[1, 2], sos[1, 4], sos[1, 5]
     z00, z01, z10, z11 = zi[0, 0], zi[0, 1], zi[1, 0], zi[1, 1]
+    w00, w01, w10, w11 = zi[2, 0], zi[2, 1], zi[3, 0], zi[3, 1]
     i0 = int(lag)
     frac = lag - i0
+    i2 = int(2.0 * lag)
+    frac2 = 2.0 * lag - i2
     n_hops = 0
     n_snaps = 0
     # the per-sample work in locals; the state array is read and written per hop
     ptr = int(s[S_PTR])
     n = s[S_N]
-    hop_n, hop_e, hop_c = s[S_HOP_N], s[S_HOP_E], s[S_HOP_C]
+    hop_n, hop_e, hop_c, hop_e1 = s[S_HOP_N], s[S_HOP_E], s[S_HOP_C], s[S_HOP_E1]
     hop_f, hop_ff, hop_bad = s[S_HOP_F], s[S_HOP_FF], s[S_HOP_BAD]
     settle, last_bad, gap = s[S_SETTLE], s[S_LAST_BAD], s[S_GAP]
     snap = int(s[S_SNAP])
@@ -115,35 +130,52 @@ def chatter_kernel(
         if a < 0:
             a += n_ring
         b = a - 1 if a > 0 else n_ring - 1
+        a2 = ptr - i2
+        if a2 < 0:
+            a2 += n_ring
+        b2 = a2 - 1 if a2 > 0 else n_ring - 1
+        f1 = (1.0 - frac) * ring[a] + frac * ring[b]  # a revolution ago
+        f2 = (1.0 - frac2) * ring[a2] + frac2 * ring[b2]  # two revolutions ago
         if ok:
             gap = 0.0
         else:
             gap += 1.0
             if gap > bridge:
                 last_bad = n
-            else:  # a short gap is bridged by the cut of a revolution before: no comb output
-                f = (1.0 - frac) * ring[a] + frac * ring[b]
+            else:  # a short gap is bridged by the cut of the revolutions before: no comb output
+                f = 2.0 * f1 - f2
         ring[ptr] = f if gap <= bridge else 0.0
         c = 0.0
-        usable = n - last_bad > lag + 2.0  # this sample and the one a revolution ago valid
+        c2 = 0.0
+        usable = n - last_bad > 2.0 * lag + 2.0  # this sample and two revolutions ago valid
         if usable:
-            c = f - ((1.0 - frac) * ring[a] + frac * ring[b])
+            c = f - f1
+            c2 = c - f1 + f2
         else:
             settle = 2.0 * hop  # the band-pass rings after a gap
-        # direct form II transposed, section by section
-        u = b00 * c + z00
-        z00 = b01 * c - a01 * u + z01
-        z01 = b02 * c - a02 * u
+        # direct form II transposed, section by section: the double comb's energy decides
+        # which hops are candidates, the single comb's spectrum (the snapshot) the rest
+        u = b00 * c2 + z00
+        z00 = b01 * c2 - a01 * u + z01
+        z01 = b02 * c2 - a02 * u
         y = b10 * u + z10
         z10 = b11 * u - a11 * y + z11
         z11 = b12 * u - a12 * y
-        snap_ring[snap] = y
+        u1 = b00 * c + w00
+        w00 = b01 * c - a01 * u1 + w01
+        w01 = b02 * c - a02 * u1
+        y1 = b10 * u1 + w10
+        w10 = b11 * u1 - a11 * y1 + w11
+        w11 = b12 * u1 - a12 * y1
+        snap_ring[0, snap] = y
+        snap_ring[1, snap] = y1
         snap = snap + 1 if snap + 1 < n_snap else 0
         if hop_n == 0.0:
             s[S_HOP_T0] = time[i]
         hop_n += 1.0
         if usable and settle <= 0.0:
             hop_e += y * y
+            hop_e1 += y1 * y1
             hop_c += c * c
             hop_f += f
             hop_ff += f * f
@@ -161,6 +193,7 @@ def chatter_kernel(
             row[H_CAND] = 0.0
             energy = hop_e / hop
             row[H_ENERGY] = energy
+            row[H_ENERGY1] = hop_e1 / hop
             mean = hop_f / hop
             var = hop_ff / hop - mean * mean
             row[H_OPR] = (hop_c / hop) / (2.0 * var) if var > 0.0 else math.nan
@@ -169,7 +202,9 @@ def chatter_kernel(
                     row[H_CAND] = 1.0
                     for q in range(n_snap):  # oldest first
                         k = snap + q
-                        snaps[n_snaps, q] = snap_ring[k if k < n_snap else k - n_snap]
+                        k = k if k < n_snap else k - n_snap
+                        snaps[n_snaps, 0, q] = snap_ring[0, k]
+                        snaps[n_snaps, 1, q] = snap_ring[1, k]
                     n_snaps += 1
                 elif s[S_BASE_N] < 10.0:  # the first ten below: their mean
                     s[S_BASE] += (energy - s[S_BASE]) / (s[S_BASE_N] + 1.0)
@@ -178,14 +213,15 @@ def chatter_kernel(
                     s[S_BASE] += a_base * (energy - s[S_BASE])
             row[H_BASE] = s[S_BASE]
             n_hops += 1
-            hop_n = hop_e = hop_c = hop_f = hop_ff = hop_bad = 0.0
+            hop_n = hop_e = hop_c = hop_f = hop_ff = hop_bad = hop_e1 = 0.0
     s[S_PTR] = ptr
     s[S_N] = n
-    s[S_HOP_N], s[S_HOP_E], s[S_HOP_C] = hop_n, hop_e, hop_c
+    s[S_HOP_N], s[S_HOP_E], s[S_HOP_C], s[S_HOP_E1] = hop_n, hop_e, hop_c, hop_e1
     s[S_HOP_F], s[S_HOP_FF], s[S_HOP_BAD] = hop_f, hop_ff, hop_bad
     s[S_SETTLE], s[S_LAST_BAD], s[S_GAP] = settle, last_bad, gap
     s[S_SNAP] = snap
     zi[0, 0], zi[0, 1], zi[1, 0], zi[1, 1] = z00, z01, z10, z11
+    zi[2, 0], zi[2, 1], zi[3, 0], zi[3, 1] = w00, w01, w10, w11
     return n_hops, n_snaps
 
 
@@ -197,10 +233,10 @@ def _band_pass(low: float, high: float, fs: float) -> NDArray:
     return sos
 
 
-def _peak(
+def _spectrum(
     snapshot: NDArray, sample_period: float, band: tuple[float, float], spindle: float
-) -> tuple[float, float]:
-    """Return the frequency [Hz] and peak-to-median ratio of a snapshot's spectrum in ``band``.
+) -> tuple[NDArray, NDArray, NDArray]:
+    """Power spectrum of a snapshot, its frequencies, and the bins searched for chatter.
 
     Bins within ``HARMONIC_GUARD`` of a spindle harmonic are left out: chatter is never
     there, and what leaks through the comb while the load changes is.
@@ -210,12 +246,27 @@ def _peak(
     freq = np.fft.rfftfreq(4 * n, sample_period)
     guard = max(HARMONIC_GUARD * spindle, 2.0 / (n * sample_period))
     off = np.abs(freq - spindle * np.round(freq / spindle)) > min(guard, 0.25 * spindle)
-    inside = np.flatnonzero((freq >= band[0]) & (freq <= band[1]) & off)
+    return spec, freq, np.flatnonzero((freq >= band[0]) & (freq <= band[1]) & off)
+
+
+def _peak(
+    snapshots: NDArray, sample_period: float, band: tuple[float, float], spindle: float
+) -> tuple[float, float]:
+    """Return the chatter frequency [Hz] and the peak-to-median ratio of a hop's snapshots.
+
+    ``snapshots[0]`` is the double comb's output, whose spectrum must show the narrow peak
+    (what an entry or exit leaks next to the harmonics it cancels as well);
+    ``snapshots[1]`` the single comb's, whose strongest line is the reported frequency
+    (parabolic interpolation on the log spectrum): the double comb's response,
+    ``16 sin⁴(πf/f_s)``, would favour the members of the chatter family ``f_c + k·f_tp``
+    that lie halfway between spindle harmonics.
+    """
+    spec, _, inside = _spectrum(snapshots[0], sample_period, band, spindle)
     band_spec = spec[inside]
-    k = int(np.argmax(band_spec))
     median = float(np.median(band_spec))
-    ratio = float(band_spec[k] / median) if median > 0 else math.inf
-    i = inside[k]
+    ratio = float(np.max(band_spec) / median) if median > 0 else math.inf
+    spec, freq, inside = _spectrum(snapshots[1], sample_period, band, spindle)
+    i = inside[int(np.argmax(spec[inside]))]
     f = freq[i]
     if 0 < i < spec.size - 1 and spec[i - 1] > 0 and spec[i + 1] > 0:
         lo, mid, hi = np.log(spec[i - 1 : i + 2])
@@ -247,7 +298,7 @@ class ChatterMonitor:
         lag = 1.0 / (process.spindle_frequency * sample_period)
         self._hop = max(1, round(config.chatter_hop / sample_period))
         self._par = np.array([lag, self._hop, config.chatter_ratio, 50.0, BRIDGE * lag])
-        self._ring_len = int(lag) + 4
+        self._ring_len = int(2.0 * lag) + 4
         self._sos = _band_pass(lo, hi, 1.0 / sample_period)
         assert self._sos.shape == (2, 6)  # the kernel holds two biquads in locals
         self.reset()
@@ -257,8 +308,8 @@ class ChatterMonitor:
         self._s = np.zeros(N_STATE)
         self._s[S_LAST_BAD] = -1.0  # as if the sample before the first had been invalid
         self._ring = np.zeros(self._ring_len)
-        self._zi = np.zeros((self._sos.shape[0], 2))
-        self._snap = np.zeros(self.config.chatter_window)
+        self._zi = np.zeros((2 * self._sos.shape[0], 2))  # the double comb's, the single's
+        self._snap = np.zeros((2, self.config.chatter_window))
         self._run = 0
         self._run_start = math.nan
         self._in_chatter = False
@@ -285,7 +336,7 @@ class ChatterMonitor:
         n = force.shape[0]
         cap = n // self._hop + 2
         hops = np.empty((cap, N_HOP))
-        snaps = np.empty((cap, self.config.chatter_window))
+        snaps = np.empty((cap, 2, self.config.chatter_window))
         n_hops, _ = chatter_kernel(
             time, force, valid, self._par, self._s, self._ring, self._sos, self._zi,
             self._snap, hops, snaps,
@@ -314,10 +365,10 @@ class ChatterMonitor:
                 self._in_chatter = False
                 self._last_pass = -2
                 continue
-            if self._run > 0 and row[H_ENERGY] < DECAY * self._run_energy:
+            if self._run > 0 and row[H_ENERGY1] < DECAY * self._run_energy:
                 self._run = 0  # a ring that dies away (an impact), not a vibration that grows
                 self._in_chatter = False
-            self._run_energy = float(row[H_ENERGY])
+            self._run_energy = float(row[H_ENERGY1])
             self._last_pass = g
             if self._run == 0:
                 self._run_start = float(row[H_T0])

@@ -119,8 +119,8 @@ class MonitorConfig:
     chatter_window : int
         Samples in the spectrum that locates the chatter frequency (a power of two).
     chatter_ratio : float
-        Chatter when the band energy of the comb output exceeds this multiple of its
-        stable level ...
+        Chatter when the band energy of the double comb's output (:mod:`.chatter`)
+        exceeds this multiple of its stable level ...
     chatter_peak : float
         ... with a spectral peak this many times the band's median level ...
     chatter_opr : float
