@@ -153,8 +153,9 @@ def chatter_kernel(
             c2 = c - f1 + f2
         else:
             settle = 2.0 * hop  # the band-pass rings after a gap
-        # direct form II transposed, section by section: the double comb's energy decides
-        # which hops are candidates, the single comb's spectrum (the snapshot) the rest
+        # direct form II transposed, section by section, the same band-pass on both combs:
+        # the double comb's energy and spectrum decide, the single comb's give the reported
+        # frequency and the ring-decay test (the two biquad chains unrolled in locals)
         u = b00 * c2 + z00
         z00 = b01 * c2 - a01 * u + z01
         z01 = b02 * c2 - a02 * u
