@@ -88,6 +88,26 @@ N_HOP = 8
 
 
 @numba.njit(cache=True, error_model="numpy")
+def band_pass_step(
+    x: float, c: tuple, z: tuple[float, float, float, float]
+) -> tuple[float, tuple[float, float, float, float]]:  # fmt: skip
+    """One sample through the band-pass's two biquads (direct form II transposed).
+
+    ``c`` = (b00, b01, b02, a01, a02, b10, b11, b12, a11, a12) of the SOS, ``z`` the four
+    delays; returns the output and the new delays.
+    """
+    b00, b01, b02, a01, a02, b10, b11, b12, a11, a12 = c
+    z00, z01, z10, z11 = z
+    u = b00 * x + z00
+    z00 = b01 * x - a01 * u + z01
+    z01 = b02 * x - a02 * u
+    y = b10 * u + z10
+    z10 = b11 * u - a11 * y + z11
+    z11 = b12 * u - a12 * y
+    return y, (z00, z01, z10, z11)
+
+
+@numba.njit(cache=True, error_model="numpy")
 def chatter_kernel(
     time: NDArray, force: NDArray, valid: NDArray, par: NDArray, s: NDArray,
     ring: NDArray, sos: NDArray, zi: NDArray, snap_ring: NDArray, hops: NDArray,
@@ -105,11 +125,11 @@ def chatter_kernel(
     bridge = par[4]
     n_ring = ring.shape[0]
     n_snap = snap_ring.shape[1]
-    # the band-pass (order 2: two biquads) in locals for the loop
-    b00, b01, b02, a01, a02 = sos[0, 0], sos[0, 1], sos[0, 2], sos[0, 4], sos[0, 5]
-    b10, b11, b12, a11, a12 = sos[1, 0], sos[1, 1], sos[1, 2], sos[1, 4], sos[1, 5]
-    z00, z01, z10, z11 = zi[0, 0], zi[0, 1], zi[1, 0], zi[1, 1]
-    w00, w01, w10, w11 = zi[2, 0], zi[2, 1], zi[3, 0], zi[3, 1]
+    # the band-pass (order 2: two biquads) and its delays per comb, in locals for the loop
+    coef = (sos[0, 0], sos[0, 1], sos[0, 2], sos[0, 4], sos[0, 5],
+            sos[1, 0], sos[1, 1], sos[1, 2], sos[1, 4], sos[1, 5])  # fmt: skip
+    z2 = (zi[0, 0], zi[0, 1], zi[1, 0], zi[1, 1])  # the double comb's
+    z1 = (zi[2, 0], zi[2, 1], zi[3, 0], zi[3, 1])  # the single comb's
     i0 = int(lag)
     frac = lag - i0
     i2 = int(2.0 * lag)
@@ -153,21 +173,10 @@ def chatter_kernel(
             c2 = c - f1 + f2
         else:
             settle = 2.0 * hop  # the band-pass rings after a gap
-        # direct form II transposed, section by section, the same band-pass on both combs:
-        # the double comb's energy and spectrum decide, the single comb's give the reported
-        # frequency and the ring-decay test (the two biquad chains unrolled in locals)
-        u = b00 * c2 + z00
-        z00 = b01 * c2 - a01 * u + z01
-        z01 = b02 * c2 - a02 * u
-        y = b10 * u + z10
-        z10 = b11 * u - a11 * y + z11
-        z11 = b12 * u - a12 * y
-        u1 = b00 * c + w00
-        w00 = b01 * c - a01 * u1 + w01
-        w01 = b02 * c - a02 * u1
-        y1 = b10 * u1 + w10
-        w10 = b11 * u1 - a11 * y1 + w11
-        w11 = b12 * u1 - a12 * y1
+        # the same band-pass on both combs: the double comb's energy and spectrum decide,
+        # the single comb's give the reported frequency and the ring-decay test
+        y, z2 = band_pass_step(c2, coef, z2)
+        y1, z1 = band_pass_step(c, coef, z1)
         snap_ring[0, snap] = y
         snap_ring[1, snap] = y1
         snap = snap + 1 if snap + 1 < n_snap else 0
@@ -221,8 +230,8 @@ def chatter_kernel(
     s[S_HOP_F], s[S_HOP_FF], s[S_HOP_BAD] = hop_f, hop_ff, hop_bad
     s[S_SETTLE], s[S_LAST_BAD], s[S_GAP] = settle, last_bad, gap
     s[S_SNAP] = snap
-    zi[0, 0], zi[0, 1], zi[1, 0], zi[1, 1] = z00, z01, z10, z11
-    zi[2, 0], zi[2, 1], zi[3, 0], zi[3, 1] = w00, w01, w10, w11
+    zi[0, 0], zi[0, 1], zi[1, 0], zi[1, 1] = z2
+    zi[2, 0], zi[2, 1], zi[3, 0], zi[3, 1] = z1
     return n_hops, n_snaps
 
 
