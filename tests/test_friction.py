@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -104,6 +105,46 @@ def test_recovers_a_known_position_dependent_friction(clean_run):
     assert fmap.cover_speed == pytest.approx(0.8 * 0.02)  # feed motion must be covered
     assert fmap.coverage(1)[0] < 0.0006
     assert fmap.coverage(1)[1] > 0.0094
+
+
+def two_feeds(fast: float = 0.02, slow: float = 0.01, acceleration: float = 0.5) -> Reference:
+    """0 → 10 mm at ``fast`` up to 5 mm and at ``slow`` after (a feed override), back at ``fast``.
+
+    The forward stroke as the simulator's planner makes it: towards the segment's feed,
+    acceleration-limited, braking to stop at 10 mm.
+    """
+    v, x, speeds = 0.0, 0.0, [0.0] * round(0.02 / DT)
+    while True:
+        target = fast if x < 0.005 else slow
+        v = min(v + acceleration * DT, target) if v < target else max(v - acceleration * DT, target)
+        v = min(v, math.sqrt(max(2.0 * acceleration * (0.010 - x), 0.0)))
+        if v <= 0.0:
+            break
+        x += v * DT
+        speeds.append(v)
+    forward = np.concatenate([np.cumsum(speeds) * DT, np.full(round(0.05 / DT), x)])
+    back = back_and_forth(DT, 0.0, x, fast, acceleration, dwell=0.0, lead_in=0.02)
+    half = back.position.size // 2
+    pos = np.concatenate([forward, back.position[half:]])  # from x back to 0
+    vel = np.gradient(pos, DT)
+    return Reference(pos, vel, np.gradient(vel, DT))
+
+
+def test_a_run_with_a_feed_override_is_mapped_at_both_feeds_without_a_stated_feed():
+    # an export states no feed: the run's feed is the slowest it holds, so the slow half of
+    # the stroke is mapped too (with the fastest feed it was left out: 5 of 10 mm)
+    trace = idle_run(run=1, reference=two_feeds())
+    trace = dataclasses.replace(trace, meta=dataclasses.replace(trace.meta, feed_rate=None))
+    fmap = from_runs([trace], 0)
+    assert fmap.cover_speed == pytest.approx(0.8 * 0.01, rel=0.01)
+    low, high = fmap.coverage(1)
+    assert low < 0.0006
+    assert high > 0.0094
+    c = fmap.bin_centres
+    slow_half = np.flatnonzero(np.isfinite(fmap.positive) & (c > 0.0055) & (c < 0.0094))
+    assert slow_half.size > 35
+    err = fmap.positive[slow_half] - true_positive(c[slow_half])
+    assert np.max(np.abs(err)) < 0.1
 
 
 def test_per_run_deviation_and_discard(noisy_runs):

@@ -7,12 +7,14 @@ and smoothed velocity the observer used for it, delayed by the LPF's low-frequen
 delay (whole samples) so that the filtered force is binned where it acted. Kept samples are
 those the observer marks valid and where the smoothed table velocity (first-order low-pass,
 ``velocity_cutoff``) is at least ``speed_fraction`` of the run's feed speed; its sign is
-the direction. Positions are binned on one uniform grid (``position_start + i·bin_width``);
-a run's curve is the mean force per bin (bins with fewer than ``min_samples`` samples are
-empty). The map is the mean of the kept runs' curves over the bins every kept run covers;
-interior gaps are filled linearly. Each run is read as a stream, in two passes (three
-where its feed must be measured), so memory does not grow with a run; a trace in memory is
-a stream of one chunk and gives the same map.
+the direction. A run's feed is the trace's stated feed rate, else the slowest feed it holds
+(the 10th percentile of its moving speeds): a program with feed overrides is mapped at all
+its feeds, not only at the fastest. Positions are binned on one uniform grid
+(``position_start + i·bin_width``); a run's curve is the mean force per bin (bins with
+fewer than ``min_samples`` samples are empty). The map is the mean of the kept runs'
+curves over the bins every kept run covers; interior gaps are filled linearly. Each run is
+read as a stream, in two passes (three where its feed must be measured), so memory does not
+grow with a run; a trace in memory is a stream of one chunk and gives the same map.
 
 :func:`check_friction` refuses a map made for another method or lag setting,
 :func:`select_friction` picks the map made for an estimator among several.
@@ -78,8 +80,9 @@ def build_friction_map(
 
     Each run is read as a stream of chunks, in memory that does not grow with it: a first
     pass gives its feed motion (the trajectory check), its feed (``|meta.feed_rate|``,
-    else the 99th percentile of the observer's smoothed speed where valid, from a
-    :class:`~cutforce.estimation.motion.SpeedHistogram`) and the range of the positions it
+    else the slowest feed the run holds: the :data:`HELD_PERCENTILE` of the observer's
+    smoothed speed where valid and at least ``apply_fraction`` of its 99th percentile, from
+    a :class:`~cutforce.estimation.motion.SpeedHistogram`) and the range of the positions it
     keeps; runs without ``meta.feed_rate`` need a second pass for that range, once their
     feed is known; the last pass bins the kept samples on the grid all runs share. Every
     pass runs the same observer anew, so the map is the same for any chunking and for a
@@ -145,7 +148,8 @@ def build_friction_map(
             progress(done / passes)
 
     for run in runs:
-        run.survey(observer_of, design.velocity_cutoff, design.speed_fraction)
+        run.survey(observer_of, design.velocity_cutoff, design.speed_fraction,
+                   design.apply_fraction)
         step()
     passes = done + len(runs) + sum(not r.feed_known for r in runs)
     labels = [run.meta.source or f"run {i + 1}" for i, run in enumerate(runs)]
@@ -263,7 +267,7 @@ class _IdleRun:
 
     def survey(
         self, observer_of: Callable[[float], ForceObserver], velocity_cutoff: float,
-        speed_fraction: float,
+        speed_fraction: float, moving_fraction: float,
     ) -> None:
         """First pass: feed motion, sample period, metadata, feed and (feed known) range."""
         tracker = FeedTracker(velocity_cutoff=velocity_cutoff, speed_fraction=speed_fraction)
@@ -288,8 +292,7 @@ class _IdleRun:
             return
         self.feed_known = math.isfinite(self.feed)
         if not self.feed_known:
-            feed = histogram.percentile(99.0)
-            self.feed = feed if math.isfinite(feed) else 0.0
+            self.feed = _held_feed(histogram, moving_fraction)
 
     def _extend(self, position: np.ndarray, valid: np.ndarray, speed: np.ndarray,
                 speed_fraction: float) -> None:
@@ -328,6 +331,25 @@ class _IdleRun:
         ok = counts >= min_samples
         curve[ok] = sums[ok] / counts[ok]
         return curve
+
+
+#: Percentile of a run's moving speeds taken as its feed where the trace does not state it:
+#: the slowest feed the run holds (a program with feed overrides holds several, each for
+#: far more than a tenth of its moving time; ramps between them are short).
+HELD_PERCENTILE = 10.0
+
+
+def _held_feed(histogram: SpeedHistogram, moving_fraction: float) -> float:
+    """Return the slowest feed a run holds [m/s] (0 if it does not move).
+
+    The :data:`HELD_PERCENTILE` of the speeds from ``moving_fraction`` of the fastest
+    (its 99th percentile) on: rests and creeping left out.
+    """
+    top = histogram.percentile(99.0)
+    if not (math.isfinite(top) and top > 0.0):
+        return 0.0
+    start = int(SpeedHistogram.bins(np.array([moving_fraction * top]))[0])
+    return histogram.percentile(HELD_PERCENTILE, start)
 
 
 def _mean_curve(kept: np.ndarray) -> tuple[np.ndarray, int]:
