@@ -175,6 +175,43 @@ def test_load_changes_common_to_all_teeth_raise_nothing() -> None:
     assert run(synthetic(3.0, amplitude=amplitude, noise=1.0)) == []
 
 
+def _falls_and_stays(t_drop: float, share: float):
+    """Both flutes' load (mean and waveform) falls by ``share`` within one tooth period from
+    ``t_drop``, then on by 1 % per revolution: a slot's exit, where the front of the
+    engagement (the thickest chip) leaves the block first. In the study, exits took 10–15 %
+    of the mean force within a tooth, and feed changes took 30–60 % of the estimate's mean
+    force within two teeth."""
+    tooth = 60.0 / SPEED / 2
+
+    def level(t):
+        a = 1.0 - share * np.clip((t - t_drop) / tooth, 0.0, 1.0)
+        a -= 0.01 * np.clip((t - t_drop) / (2 * tooth), 0.0, None)
+        return np.column_stack([a, a])
+
+    return level
+
+
+@pytest.mark.parametrize("share", [0.15, 0.3])
+@pytest.mark.parametrize("t_drop", [2.0, 2.0023])
+def test_a_load_that_falls_within_a_tooth_and_stays_down_is_no_breakage(t_drop, share) -> None:
+    # the force integral's deficit against the revolutions before is as fast as a broken
+    # flute's here; it is not confined to one window and does not come back up
+    level = _falls_and_stays(t_drop, share)
+    events = run(synthetic(2.6, amplitude=level, offset=lambda t: 10.0 * level(t), noise=1.0))
+    assert [e for e in events if e.kind == "breakage"] == [], events
+
+
+@pytest.mark.parametrize("t_break", [2.0, 2.0023, 2.0061])
+def test_a_broken_flute_under_load_is_reported_within_a_revolution(t_break: float) -> None:
+    # each flute's window also carries a mean force (10 N) that the broken flute loses
+    amp = broken_after(t_break)
+    events = run(synthetic(2.6, amplitude=amp, offset=lambda t: 10.0 * amp(t), noise=1.0))
+    assert events, "no event"
+    assert events[0].kind == "breakage", events
+    assert t_break - 0.5 * 60.0 / SPEED <= events[0].time <= events[0].detected_at
+    assert events[0].detected_at - t_break < 60.0 / SPEED
+
+
 def test_chipping_names_the_flute_that_cuts_less() -> None:
     def amplitude(t):
         a = np.ones((t.size, 2))

@@ -16,8 +16,11 @@ N_PAR = 20
  S_CHAIN, S_ENG, S_NOISE, S_NOISE_N, S_RVAR, S_RVAR_N, S_PREV_G, S_PREV_P, S_PREV_OK,
  S_OKRUN, S_LATCH, S_D_T, S_LAST_X, S_LAST_T, S_TPL_N, S_ALIGNED, S_TRMS, S_DIR,
  S_RUN, S_LAST_BAD, S_DVAR, S_DVAR_N, S_PTR, S_DPTR, S_PAT_N, S_YVAR, S_YVAR_N, S_NEG_N,
- S_REV_T, S_SETTLED, S_SKIP, S_LOAD, S_LOAD_LONG, S_HIST_N) = range(44)  # fmt: skip
-N_STATE = 44
+ S_REV_T, S_SETTLED, S_SKIP, S_LOAD, S_LOAD_LONG, S_HIST_N, S_IP_END, S_IP_T, S_IP_MIN,
+ S_IP_V, S_IP_F, S_IP_S) = range(50)  # fmt: skip
+N_STATE = 50
+#: S_IP_END..S_IP_S: a force-integral breakage waiting to be confirmed (the sample count by
+#: which it must be, event time, lowest E since, D in noise levels, flute, noise level)
 
 # -- per-flute state --------------------------------------------------------------------------
 (F_P, F_G, F_U, F_CUSUM, F_CUSUM_T, F_COUNT, F_FEED, F_REV, F_Z1, F_D1, F_T1, F_R2,
@@ -59,6 +62,16 @@ MIN_SHARE = 0.45
 CLIP = 9.0
 #: The breakage statistic is evaluated every this many samples (0.4 ms at 20 kHz).
 BREAKAGE_DECIMATION = 8
+
+#: A force-integral deficit is reported as a broken flute's once it formed within one tooth
+#: period (``D``) as deep as ``DEPTH`` of the window's cut revolutions before, or once ``E``
+#: comes back above ``RECOVERY`` of its lowest value within ``CONFIRM_TEETH`` tooth periods,
+#: on steady feed: a broken flute's missing cut is confined to its own window (the next
+#: flute even cuts more), while a load that falls (a slot's exit, a feed change, the
+#: estimate's error in an acceleration) falls by a part of the cut and stays down.
+DEPTH = 0.75
+RECOVERY = 0.5
+CONFIRM_TEETH = 1.5
 
 #: A single-tooth or single-revolution breakage statistic beyond this many noise levels is
 #: reported at once; below, the flute's next tooth must confirm it (a broken flute stays

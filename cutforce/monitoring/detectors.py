@@ -14,6 +14,8 @@ from numpy.typing import NDArray
 
 from cutforce.monitoring._layout import (
     CLIP,
+    CONFIRM_TEETH,
+    DEPTH,
     E_DETECT,
     E_FLUTE,
     E_KIND,
@@ -57,6 +59,7 @@ from cutforce.monitoring._layout import (
     P_TOOTH,
     P_WARM,
     P_Z,
+    RECOVERY,
     REFERENCE_REVOLUTIONS,
     S_D_T,
     S_DPTR,
@@ -64,6 +67,12 @@ from cutforce.monitoring._layout import (
     S_DVAR_N,
     S_ENG,
     S_HIST_N,
+    S_IP_END,
+    S_IP_F,
+    S_IP_MIN,
+    S_IP_S,
+    S_IP_T,
+    S_IP_V,
     S_LAST_BAD,
     S_LAST_T,
     S_LATCH,
@@ -310,6 +319,7 @@ def breakage_step(
     span = REFERENCE_REVOLUTIONS * rev + tooth
     if n < span + 2.0 * step or n - s[S_LAST_BAD] <= span + step:
         s[S_D_T] = math.nan  # not yet a whole span of valid samples
+        s[S_IP_END] = 0.0
         return n_ev
     ref = 0.0
     for k in range(1, REFERENCE_REVOLUTIONS + 1):
@@ -323,15 +333,20 @@ def breakage_step(
     f0 = abs(ago(x_ring, dptr, rev / step) - ago(x_ring, dptr, (rev + tooth) / step))
     top = max(f1, f0)
     steady = top > 0.0 and abs(f1 - f0) <= par[P_STEADY] * top
-    if not steady or s[S_ENG] <= 0.0 or n - s[S_LAST_BAD] <= span + tooth + step:
+    gap = s[S_ENG] <= 0.0 or n - s[S_LAST_BAD] <= span + tooth + step
+    if gap:
+        s[S_IP_END] = 0.0  # a deficit waiting for its recovery is not judged across a gap
+    if not steady or gap:
         s[S_D_T] = math.nan
-        return n_ev
+        if s[S_IP_END] <= 0.0:  # nothing waits (always so after a gap)
+            return n_ev
     # D: this deficit against the previous tooth's; a step of the estimate's offset (friction
     # compensation) is common to both, a broken flute's deficit is not
     d = e - ago(e_ring, dptr, tooth / step)
     learned = s[S_DVAR_N] >= 2.0 * par[P_WARM] * tooth / step  # two warm-ups of D values
     var = s[S_DVAR]
-    if learned and s[S_ENG] > par[P_WARM] and s[S_LATCH] <= 0.0 and load_holds(par, s):
+    if steady and learned and s[S_IP_END] <= 0.0 and s[S_ENG] > par[P_WARM] \
+            and s[S_LATCH] <= 0.0 and load_holds(par, s):  # fmt: skip
         if d * d > 9.0 * var and d < 0.0:  # a deficit: where it began
             if math.isnan(s[S_D_T]):
                 s[S_D_T] = t
@@ -341,23 +356,42 @@ def breakage_step(
         kb = par[P_KB]
         if d < 0.0 and d * d > kb * kb * var and e < -par[P_BETA] * s[S_TRMS]:
             sigma = math.sqrt(var)
-            e_row = ev[min(n_ev, ev.shape[0] - 1)]  # the caller sizes ev; never past it
-            e_row[E_KIND] = KIND_BREAKAGE
-            e_row[E_TIME] = s[S_D_T]
-            e_row[E_DETECT] = t
-            e_row[E_VALUE] = d / sigma
-            e_row[E_THRESHOLD] = -kb
+            s[S_IP_END] = n + CONFIRM_TEETH * tooth
+            s[S_IP_T] = s[S_D_T]
+            s[S_IP_MIN] = e
+            s[S_IP_V] = d / sigma
             # the flute whose tooth window holds the sample where the deficit began (the
             # missing cut starts there; half a tooth earlier is the previous flute's window)
             k = math.floor((s[S_NEG_N] * par[P_BIN_RATE] - s[S_SHIFT]) / par[P_M])
-            e_row[E_FLUTE] = int(k) % int(par[P_Z])
-            e_row[E_RELATIVE] = e / s[S_TRMS]
-            e_row[E_SIGMA] = sigma
+            s[S_IP_F] = int(k) % int(par[P_Z])
+            s[S_IP_S] = sigma
+            s[S_D_T] = math.nan
+    if s[S_IP_END] > 0.0:
+        # a deficit found: a broken flute's forms within one tooth period (D) as deep as
+        # the window's cut, or comes back up once the window has passed; a load that falls
+        # stays part of the way down
+        s[S_IP_MIN] = min(s[S_IP_MIN], e)
+        load = ref / (REFERENCE_REVOLUTIONS * tooth)  # this window's cut, revolutions ago
+        if s[S_LATCH] > 0.0:  # another test reported the breakage meanwhile
+            s[S_IP_END] = 0.0
+        elif steady and (e >= RECOVERY * s[S_IP_MIN] or (load > 0.0 and d <= -DEPTH * load)):
+            e_row = ev[min(n_ev, ev.shape[0] - 1)]  # the caller sizes ev; never past it
+            e_row[E_KIND] = KIND_BREAKAGE
+            e_row[E_TIME] = s[S_IP_T]
+            e_row[E_DETECT] = t
+            e_row[E_VALUE] = s[S_IP_V]
+            e_row[E_THRESHOLD] = -par[P_KB]
+            e_row[E_FLUTE] = s[S_IP_F]
+            e_row[E_RELATIVE] = s[S_IP_MIN] / s[S_TRMS]
+            e_row[E_SIGMA] = s[S_IP_S]
             e_row[E_SOURCE] = SOURCE_INTEGRAL
             n_ev += 1
-            s[S_D_T] = math.nan
+            s[S_IP_END] = 0.0
             s[S_LATCH] = par[P_LATCH]
-    learn_variance(s, S_DVAR, S_DVAR_N, d * d, par[P_A_D])
+        elif n >= s[S_IP_END]:
+            s[S_IP_END] = 0.0
+    if steady:
+        learn_variance(s, S_DVAR, S_DVAR_N, d * d, par[P_A_D])
     return n_ev
 
 

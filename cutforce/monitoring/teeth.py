@@ -81,6 +81,19 @@ small while the deficit of a broken flute grows with every sample: the alarm can
 the broken flute's first missing cut. The event time is where ``D`` fell below ``−3σ_D`` in
 this excursion.
 
+Such a deficit is reported once it shows a broken flute's shape, on steady feed: formed
+within one tooth period (``D``) as deep as ``DEPTH`` (0.75) of the window's cut of the
+revolutions before, or back above ``RECOVERY`` (half) of its lowest ``E`` within
+``CONFIRM_TEETH`` (1.5) tooth periods — the missing cut is confined to the broken flute's
+window and the next flute even cuts more. A load that falls stays down: a slot's exit
+takes 10–15 % of the feed force within a tooth (the front of the engagement, where the chip
+is thickest, leaves the block first), and the estimate's error in a feed change takes
+30–60 % over two teeth (the friction map is a function of position: the 100 µm bin in
+which the feed falls holds the mean of both feeds' friction, applied already while the
+table still moves fast, and the identified inertia's error follows with the
+deceleration). Both passed the deficit test: on stage-family member family-0-2 they were 93
+breakage alarms in 1.24 h of normal cutting.
+
 The tooth, two-teeth and flute-pattern decisions wait for the flute's next tooth (one
 revolution), which must have lost more than ``breakage_drop`` of its expected cut too: a
 broken flute stays broken, while the estimate's excursions that pass the threshold last a
@@ -88,8 +101,8 @@ revolution or two (at 10 000–12 000 min⁻¹ the armed teeth of normal cutting
 noise levels about 2000 times more often than Gaussian noise would, mostly as "the tooth
 before high, this one low"). A tooth or pattern statistic beyond ``IMMEDIATE_SIGMA`` (8)
 noise levels is reported at once (none of 454 000 armed teeth of normal cutting at 10 000 and
-12 000 min⁻¹ came below −7.5). The force integral decides at once (it raised none of the
-false alarms). The event time stays that of the first deciding tooth.
+12 000 min⁻¹ came below −7.5). The force integral decides by the shape of its deficit
+(above), within two tooth periods. The event time stays that of the first deciding tooth.
 """
 
 from __future__ import annotations
