@@ -39,7 +39,7 @@ from cutforce.io import save_trace
 from cutforce.machine import Machine, load_machine, machine_from_dict
 from cutforce.models import Element, MultiMassChain, Spring
 from cutforce.observers import make_observer
-from cutforce.simulation import load_preset, simulate
+from cutforce.simulation import catalog_machine, load_preset, simulate
 from cutforce.simulation.config import StageConfig
 from cutforce.trace import Trace, TraceMeta
 
@@ -581,3 +581,21 @@ def test_auto_model_takes_as_many_masses_as_the_sweep_shows(paper_cfg, paper_swe
     # one pair: auto is the dual-inertia model
     ideal_sweep = simulate(ideal_cfg, "sweep", seed=1, duration=6.0).without_truth()
     assert identify(ideal_sweep, machine_for(ideal_cfg), model="auto").n_masses == 2
+
+
+def test_the_chosen_model_does_not_move_with_rounding_of_the_sweep():
+    # 1e-12 (relative) on the current command is rounding, not data: with candidate fits
+    # stopped after 30 evaluations and the lowest validation error deciding between
+    # candidates 0.01 % apart, family-0-26's choice flipped between a first-order lag and a
+    # fitted current loop (6 of 30 members flipped so)
+    cfg = load_preset("family-0-26")
+    sweep = simulate(cfg, "sweep", seed=0).without_truth()
+    rng = np.random.default_rng(1)
+    nudged = dataclasses.replace(
+        sweep, current=sweep.current * (1.0 + 1e-12 * rng.standard_normal(sweep.current.size))
+    )
+    machine = catalog_machine(cfg)
+    a, b = identify_stage(sweep, machine), identify_stage(nudged, machine)
+    assert a.candidates[a.chosen].label == b.candidates[b.chosen].label
+    for key in ("table_mass", "motor_dead_time", "table_dead_time", "lag_time_constant"):
+        assert b.lumped[key] == pytest.approx(a.lumped[key], rel=1e-3), key

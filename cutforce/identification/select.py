@@ -91,6 +91,11 @@ HOLDOUT_EVERY = 4
 #: held-out bins cannot tell them apart (the relative standard error of a weighted RMS over
 #: a few dozen independent bins is 10–15 %). They share the choice and the structure σ.
 EQUIVALENT_VALIDATION = 0.25
+#: Among the equivalent candidates with the fewest modes as factors, those within this
+#: relative margin of the lowest validation error are one fit to the held-out bins (a
+#: spare mass above the band, a second-order lag or a fitted current loop that moves the
+#: error by 0.1 %): the one with the fewest parameters is taken.
+PARSIMONY = 0.01
 #: Total σ of J_r or M_t, relative to its value, above which the sweep has not determined how
 #: the inertia divides between motor and table (:meth:`Identification.undetermined`).
 UNDETERMINED_SPLIT = 0.5
@@ -105,7 +110,10 @@ EXCITATION_DB = 45.0
 _GAP_RATIO = 1.6
 MAX_MASSES = 5
 #: Model evaluations allowed per candidate fit (steps 3 and 4 each; the refit twice that).
-CANDIDATE_NFEV = 30
+#: With 30 most candidate fits stopped unconverged and the chosen model moved with rounding
+#: (10⁻¹² on the sweep current changed it on 6 of 30 stage-family members; 2 with 150 and
+#: :data:`PARSIMONY`).
+CANDIDATE_NFEV = 150
 
 
 def determined(value: float, sigma: float, limit: float = UNDETERMINED_SPLIT) -> bool:
@@ -466,16 +474,25 @@ def select_model(
     # as good as the best, the one that holds the modes as masses
     tied = [(candidates[i].spec.n_extra, e, i) for e, i in ranked
             if e <= (1.0 + EQUIVALENT_VALIDATION) * best_error]
-    _, chosen_error, chosen = min(tied)
+    fewest, pool_error, _ = min(tied)
+    _, chosen_error, chosen = min(
+        (candidates[i].spec.size, e, i) for n, e, i in tied
+        if n == fewest and e <= (1.0 + PARSIMONY) * pool_error
+    )
     best = candidates[chosen]
     assert best.fit is not None
     fit = best.fit if quick else _refit(frf, machine, best)
     reason = (f"validation error {chosen_error:.4g} on held-out bins, the lowest of"
               f" {len(ranked)} plausible candidates")
-    if chosen != ranked[0][1]:
+    lowest = candidates[ranked[0][1]]
+    if chosen != ranked[0][1] and best.spec.n_extra < lowest.spec.n_extra:
         reason = (f"validation error {chosen_error:.4g} on held-out bins, within"
                   f" {100 * EQUIVALENT_VALIDATION:.0f} % of the lowest ({best_error:.4g},"
-                  f" {candidates[ranked[0][1]].label}) and with fewer modes as factors")
+                  f" {lowest.label}) and with fewer modes as factors")
+    elif chosen != ranked[0][1]:
+        reason = (f"validation error {chosen_error:.4g} on held-out bins, within"
+                  f" {100 * PARSIMONY:.0f} % of the lowest ({best_error:.4g}, {lowest.label})"
+                  f" and with fewer parameters ({best.spec.size} against {lowest.spec.size})")
     elif len(ranked) > 1:
         reason += f" (next: {candidates[ranked[1][1]].label}, {ranked[1][0]:.4g})"
     equivalent = tuple(i for e, i in ranked if e <= (1.0 + EQUIVALENT_VALIDATION) * best_error)
