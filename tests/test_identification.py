@@ -28,6 +28,7 @@ from cutforce.identification import (
     usable_band,
 )
 from cutforce.identification.features import interlaced_modes
+from cutforce.identification.frf import encoder_skew
 from cutforce.identification.model import dual_spec
 from cutforce.identification.response import (
     chain_accelerations,
@@ -35,12 +36,14 @@ from cutforce.identification.response import (
     logging_response,
 )
 from cutforce.identification.select import identify_stage
+from cutforce.identification.verdict import verdict
 from cutforce.io import save_trace
 from cutforce.machine import Machine, load_machine, machine_from_dict
 from cutforce.models import Element, MultiMassChain, Spring
 from cutforce.observers import make_observer
 from cutforce.simulation import catalog_machine, load_preset, simulate
 from cutforce.simulation.config import StageConfig
+from cutforce.studies.reference import true_lumped
 from cutforce.trace import Trace, TraceMeta
 
 DT = 50e-6
@@ -599,3 +602,53 @@ def test_the_chosen_model_does_not_move_with_rounding_of_the_sweep():
     assert a.candidates[a.chosen].label == b.candidates[b.chosen].label
     for key in ("table_mass", "motor_dead_time", "table_dead_time", "lag_time_constant"):
         assert b.lumped[key] == pytest.approx(a.lumped[key], rel=1e-3), key
+
+
+def _two_mass_frf(t_a: float, t_b: float, coherence: float = 1.0) -> FRF:
+    # closed form: thrust on the motor mass, a damped spring to the table, both accelerations
+    # behind their own dead times (no model of the package involved)
+    f = np.arange(1, 2049) * 0.6
+    s = 2j * np.pi * f
+    m1, m2, k, c = 300.0, 150.0, 3e8, 3e3
+    spring = c * s + k
+    det = (m1 * s**2 + spring) * (m2 * s**2 + spring) - spring**2
+    motor = s**2 * (m2 * s**2 + spring) / det * np.exp(-s * t_a)
+    table = s**2 * spring / det * np.exp(-s * t_b)
+    ones = np.full(f.size, coherence)
+    return FRF(f, table, motor, ones, ones, (10.0, 1000.0), 5e-5, 16384, 20, 0.9)
+
+
+@pytest.mark.parametrize(
+    ("t_a", "t_b"), [(200e-6, 350e-6), (900e-6, 0.0), (150e-6, 1150e-6)]
+)
+def test_the_encoder_skew_is_the_phase_of_table_over_motor_below_the_first_mode(t_a, t_b):
+    frf = _two_mass_frf(t_a, t_b)
+    anti = math.sqrt(3e8 / 150.0) / (2 * math.pi)  # table held: motor-side antiresonance
+    skew = encoder_skew(frf, anti)
+    assert skew is not None
+    assert skew.band[1] == pytest.approx(0.3 * anti)
+    assert skew.value == pytest.approx(t_b - t_a, abs=2e-6)
+    assert abs(skew.value - (t_b - t_a)) < skew.sigma
+    # a band that holds no bin below the antiresonance measures nothing
+    assert encoder_skew(dataclasses.replace(frf, band=(0.6 * anti, 1000.0)), anti) is None
+
+
+def test_a_mode_near_the_top_of_the_band_does_not_move_the_table_dead_time():
+    # family-0-5: a motor–screw torsion mode near 900 Hz and a nut mode above the 1 kHz
+    # sweep; fitted freely, every candidate bought the misfit back with a table dead time
+    # 400–660 µs (350 µs true) and the table mass came out 16 % heavy. The measured skew
+    # contradicts the free fit by far more than 3σ, so every candidate holds it
+    cfg = load_preset("family-0-5")
+    ident = identify_stage(simulate(cfg, "sweep", seed=0).without_truth(), catalog_machine(cfg))
+    true = true_lumped(cfg, catalog_machine(cfg))
+    skew = ident.lumped["table_dead_time"] - ident.lumped["motor_dead_time"]
+    assert skew == pytest.approx(true["table_dead_time"] - true["motor_dead_time"], abs=25e-6)
+    measured = ident.frf.skew
+    assert measured is not None
+    assert measured.held
+    assert measured.free - measured.value > 200e-6  # what the free fit made of it
+    assert skew == pytest.approx(measured.value, abs=1e-6)
+    assert ident.lumped["table_mass"] == pytest.approx(true["table_mass"], rel=0.05)
+    for key in ("table_mass", "table_dead_time"):
+        assert abs(ident.lumped[key] - true[key]) <= 2 * ident.uncertainties[key], key
+    assert "every fit holds the measured skew" in verdict(ident).lines()[1]

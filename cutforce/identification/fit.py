@@ -143,6 +143,7 @@ def _problem(frf: FRF, machine: Machine, spec: ModelSpec, p0: np.ndarray,
         _weights(frf.table_coherence[band], f, weighting),
         _weights(frf.motor_coherence[band], f, weighting),
         frf.sample_period, machine.omega_cc, scale, lower, upper,
+        frf.skew.value if frf.skew is not None and frf.skew.held else None,
     )
 
 
@@ -327,6 +328,12 @@ def start_fit(
         gridded = _lag_grid(problem, slope)
         r_slope, r_grid = problem.residual(slope), problem.residual(gridded)
         p = gridded if r_grid @ r_grid < r_slope @ r_slope else slope
+    if problem.skew is not None:  # start on the measured skew, from either dead time
+        ia, ib = spec.index("motor_dead_time"), spec.index("table_dead_time")
+        starts = [p.copy(), p.copy()]
+        starts[0][ib] = max(p[ia] + problem.skew, 0.0)
+        starts[1][ia] = max(p[ib] - problem.skew, 0.0)
+        p = min(starts, key=lambda q: float(np.sum(problem.residual(q) ** 2)))
     lag_free = np.zeros(spec.size, dtype=bool)
     lag_free[[spec.index(name) for name in _STEP3]] = True
     if spec.lag_order == 2:

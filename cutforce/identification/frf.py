@@ -27,6 +27,19 @@ fit. The band ends at a tenth of the sample rate at most (``max_frequency``): th
 model neglects aliasing (:mod:`.response`), and a noise-free simulation would otherwise
 count every bin up to Nyquist as usable.
 
+Encoder skew
+------------
+Below the first antiresonance the axis moves as one body: the table's acceleration is the
+motor's, referred through the lead, up to a compliance that changes the magnitude but
+hardly the phase (a spring with 1–5 % damping at a third of its antiresonance shifts it by
+well under a degree). The phase of ``table / motor`` there is ``−ω (T_b − T_a)``: the delay
+of the linear encoder behind the motor encoder, measured without any model of the
+mechanics or the current loop (:func:`encoder_skew`). The fit of the whole band can miss
+it: a structure that misrepresents a mode near the top of the band (a torsion mode, a nut
+mode just above it) shifts the phase of the table response there, and the fit buys it back
+with a table dead time hundreds of µs off. Where the two disagree, the fits hold the
+measured skew (:func:`~.select.select_model`).
+
 Segments overlap by 50 % or slightly more, chosen so that they tile the trace to its last
 sample (Welch would drop up to half a segment at the end: the top of the sweep).
 
@@ -56,6 +69,8 @@ __all__ = [
     "DEFAULT_COHERENCE_THRESHOLD",
     "DEFAULT_RESOLUTION",
     "FRF",
+    "EncoderSkew",
+    "encoder_skew",
     "estimate_frf",
     "usable_band",
 ]
@@ -67,6 +82,11 @@ MAX_FREQUENCY_FRACTION = 0.1
 #: Target frequency resolution of the Welch segments [Hz].
 DEFAULT_RESOLUTION = 1.2
 _SMOOTH_BINS = 5
+#: Top of the encoder-skew band, as a fraction of the first antiresonance; with fewer than
+#: SKEW_MIN_BINS bins below it the band reaches SKEW_WIDE_FRACTION of it.
+SKEW_FRACTION = 0.3
+SKEW_WIDE_FRACTION = 0.5
+SKEW_MIN_BINS = 8
 _GAP_RATIO = 1.15
 
 
@@ -96,6 +116,10 @@ class FRF:
         Threshold the band was chosen with.
     source : str
         The trace's file, if known.
+    skew : EncoderSkew, optional
+        The linear encoder's delay behind the motor encoder, measured below the first
+        antiresonance (:func:`encoder_skew`); when it is ``held``, every fit of these
+        responses holds ``T_b − T_a`` to it (:class:`~.problem.FitProblem`).
     """
 
     frequency: np.ndarray
@@ -109,6 +133,7 @@ class FRF:
     n_segments: int
     coherence_threshold: float
     source: str = ""
+    skew: EncoderSkew | None = None
 
     def __len__(self) -> int:
         return int(self.frequency.shape[0])
@@ -127,6 +152,85 @@ class FRF:
     def coherence(self) -> np.ndarray:
         """The smaller of the two coherences per bin."""
         return np.minimum(self.table_coherence, self.motor_coherence)
+
+
+@dataclass(frozen=True)
+class EncoderSkew:
+    """Delay of the linear encoder behind the motor encoder, ``T_b − T_a`` [s].
+
+    Parameters
+    ----------
+    value : float
+        [s]; negative when the linear encoder is read earlier.
+    sigma : float
+        One standard deviation [s]: the phase fit's own, how much the value moves when the
+        band reaches :data:`SKEW_WIDE_FRACTION` of the antiresonance (what the compliance
+        adds), and a quarter sample period, in quadrature.
+    band : (float, float)
+        The bins it was measured on [Hz].
+    n_bins : int
+    free : float
+        ``T_b − T_a`` of the model chosen with both dead times free [s] (NaN until a
+        selection has compared them, :func:`~.select.select_model`).
+    held : bool
+        Whether the fits hold ``T_b − T_a`` to :attr:`value` (:class:`~.problem.FitProblem`).
+    """
+
+    value: float
+    sigma: float
+    band: tuple[float, float]
+    n_bins: int
+    free: float = math.nan
+    held: bool = False
+
+
+def _phase_delay(frf: FRF, top: float) -> tuple[float, float, int]:
+    """Weighted least-squares delay of table/motor on the band's bins below ``top``.
+
+    Returns the delay [s], its standard error [s] and the number of bins.
+    """
+    sel = frf.in_band & (frf.frequency < top)
+    n = int(np.count_nonzero(sel))
+    if n < 2:
+        return math.nan, math.nan, n
+    omega = 2.0 * math.pi * frf.frequency[sel]
+    phase = np.unwrap(np.angle(frf.table[sel] / frf.motor[sel]))
+    w = frf.coherence[sel]
+    delay = -float(np.sum(w * omega * phase) / np.sum(w * omega**2))
+    variance = float(np.sum(w * (phase + omega * delay) ** 2)) / (n - 1)
+    return delay, math.sqrt(variance / float(np.sum(w * omega**2))), n
+
+
+def encoder_skew(frf: FRF, first_antiresonance: float) -> EncoderSkew | None:
+    """Measure ``T_b − T_a`` from the phase of ``table / motor`` below the first mode.
+
+    See the module docstring ("Encoder skew"): the bins below :data:`SKEW_FRACTION` of
+    the antiresonance, or below :data:`SKEW_WIDE_FRACTION` of it when those are fewer
+    than :data:`SKEW_MIN_BINS`.
+
+    Parameters
+    ----------
+    frf : FRF
+        Measured responses (their band).
+    first_antiresonance : float
+        Lowest antiresonance of R·α_m/F_m [Hz].
+
+    Returns
+    -------
+    EncoderSkew or None
+        None when fewer than 5 bins lie below :data:`SKEW_WIDE_FRACTION` of the
+        antiresonance.
+    """
+    narrow = _phase_delay(frf, SKEW_FRACTION * first_antiresonance)
+    wide = _phase_delay(frf, SKEW_WIDE_FRACTION * first_antiresonance)
+    (delay, sigma, n), top = narrow, SKEW_FRACTION * first_antiresonance
+    if n < SKEW_MIN_BINS:
+        (delay, sigma, n), top = wide, SKEW_WIDE_FRACTION * first_antiresonance
+    if n < 5 or not math.isfinite(delay):
+        return None
+    spread = wide[0] - narrow[0] if narrow[2] >= 2 else 0.0
+    total = math.sqrt(sigma**2 + spread**2 + (0.25 * frf.sample_period) ** 2)
+    return EncoderSkew(delay, total, (float(frf.band[0]), float(top)), n)
 
 
 def _default_segment(n: int, sample_period: float) -> int:

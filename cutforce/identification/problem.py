@@ -1,5 +1,10 @@
 """One fit's data: the FRF bins of the band, their weights and the parameter scaling.
 
+When the responses carry a held encoder skew (:func:`~.frf.encoder_skew`), the residual
+ends with one more element, ``skew_weight · (T_b − T_a − skew)``: it holds the fit to the
+measured ``T_b − T_a`` (:data:`SKEW_HOLD`), so that the dead times cannot buy back a
+misfit of the mechanics near the top of the band.
+
 :func:`~cutforce.identification.fit.fit_frf` builds a :class:`FitProblem` and solves it;
 :func:`~cutforce.identification.result.build_result` reads the solution's residuals from it.
 """
@@ -13,7 +18,11 @@ import scipy.optimize
 
 from cutforce.identification.model import ModelSpec
 
-__all__ = ["FitProblem"]
+__all__ = ["SKEW_HOLD", "FitProblem"]
+
+#: A 1 µs departure from the measured encoder skew costs as much as a 1 % misfit of every
+#: bin (the skew's own uncertainty is carried separately, :mod:`.select`).
+SKEW_HOLD = 0.01
 
 
 @dataclass
@@ -31,6 +40,7 @@ class FitProblem:
     scale: np.ndarray
     lower: np.ndarray
     upper: np.ndarray
+    skew: float | None = None
 
     def to_internal(self, p: np.ndarray) -> np.ndarray:
         """Map physical parameters to the solver's variables (log, or divided by ``scale``)."""
@@ -53,11 +63,21 @@ class FitProblem:
         return np.concatenate([self.w_table, self.w_table, self.w_motor, self.w_motor])
 
     def residual(self, p: np.ndarray, magnitude_only: bool = False) -> np.ndarray:
-        """Weighted residual vector of :meth:`weights`' layout at parameters ``p``."""
+        """Weighted residual vector at parameters ``p``.
+
+        :meth:`weights`' layout, then (not with ``magnitude_only``) the skew element of the
+        module docstring when :attr:`skew` is set.
+        """
         et, em = self.residual_parts(p)
         if magnitude_only:
             return self.weights(True) * np.concatenate([et.real, em.real])
-        return self.weights() * np.concatenate([et.real, et.imag, em.real, em.imag])
+        data = self.weights() * np.concatenate([et.real, et.imag, em.real, em.imag])
+        if self.skew is None:
+            return data
+        weight = SKEW_HOLD * float(np.sqrt(np.sum(self.weights() ** 2))) / 1e-6
+        spec = self.spec
+        gap = p[spec.index("table_dead_time")] - p[spec.index("motor_dead_time")] - self.skew
+        return np.append(data, weight * gap)
 
     def solve(
         self, p0: np.ndarray, free: np.ndarray, max_nfev: int | None = None

@@ -53,7 +53,12 @@ import scipy.signal
 
 from cutforce.identification.features import Features, find_features
 from cutforce.identification.fit import fit_frf, start_fit
-from cutforce.identification.frf import DEFAULT_COHERENCE_THRESHOLD, FRF, estimate_frf
+from cutforce.identification.frf import (
+    DEFAULT_COHERENCE_THRESHOLD,
+    FRF,
+    encoder_skew,
+    estimate_frf,
+)
 from cutforce.identification.model import ModelSpec, chain_spec, dual_spec
 from cutforce.identification.result import FitResult, build_result
 from cutforce.identification.sweep_friction import SweepFriction, sweep_friction, without_friction
@@ -96,6 +101,9 @@ EQUIVALENT_VALIDATION = 0.25
 #: spare mass above the band, a second-order lag or a fitted current loop that moves the
 #: error by 0.1 %): the one with the fewest parameters is taken.
 PARSIMONY = 0.01
+#: A chosen model whose T_b − T_a lies more than this many σ of the measured encoder skew
+#: from it (:func:`~.frf.encoder_skew`) is refitted, every candidate holding the skew.
+SKEW_TOLERANCE = 3.0
 #: Total σ of J_r or M_t, relative to its value, above which the sweep has not determined how
 #: the inertia divides between motor and table (:meth:`Identification.undetermined`).
 UNDETERMINED_SPLIT = 0.5
@@ -422,7 +430,9 @@ def select_model(
     Parameters
     ----------
     frf : FRF
-        Measured responses; ``frf.band`` is the band to fit (e.g. :func:`excited_band`).
+        Measured responses; ``frf.band`` is the band to fit (e.g. :func:`excited_band`);
+        ``frf.skew``, when set, is the encoder skew to judge the fits by (else it is
+        measured on ``frf``).
     machine : Machine
         Catalog values.
     coherent_band : (float, float), optional
@@ -434,14 +444,41 @@ def select_model(
     Returns
     -------
     Identification
+        Its ``frf.skew`` is the measured encoder skew (:func:`~.frf.encoder_skew`). When
+        the model chosen with free dead times puts ``T_b − T_a`` more than
+        :data:`SKEW_TOLERANCE` σ from it, every candidate is fitted again holding it
+        (``frf.skew.held``), and its σ adds to T_b's; not with ``quick``.
 
     Raises
     ------
     ValueError
         If the band shows no antiresonance/resonance pair or no candidate is plausible.
     """
-    lead = machine.screw_lead
     features = find_features(frf, machine.omega_cc, n_pairs=1)
+    skew = frf.skew
+    if skew is None:
+        skew = encoder_skew(frf, float(features.antiresonances[0]))
+    if skew is None:
+        return _select(frf, machine, features, coherent_band, quick)
+    skew = dataclasses.replace(skew, held=False, free=math.nan)
+    ident = _select(dataclasses.replace(frf, skew=skew), machine, features, coherent_band, quick)
+    free = ident.lumped["table_dead_time"] - ident.lumped["motor_dead_time"]
+    skew = dataclasses.replace(skew, free=free)
+    if quick or abs(free - skew.value) <= SKEW_TOLERANCE * skew.sigma:
+        # (the quick look only times the sweep's friction estimate: holding the skew there
+        # moved the friction taken out, and with it the final model, on 12 of 30 members
+        # of the stage family whose final fits agree with the measured skew)
+        return dataclasses.replace(ident, frf=dataclasses.replace(ident.frf, skew=skew))
+    # the chosen model's timing contradicts the model-free measurement: it buys back a
+    # misfit of the mechanics; every candidate again, holding the measured skew
+    held = dataclasses.replace(frf, skew=dataclasses.replace(skew, held=True))
+    return _select(held, machine, features, coherent_band, quick)
+
+
+def _select(frf: FRF, machine: Machine, features: Features,
+            coherent_band: tuple[float, float] | None, quick: bool) -> Identification:
+    """:func:`select_model` for ``frf`` as it is (its skew held or not)."""
+    lead = machine.screw_lead
     strict = significant_pairs(features, frf)
     n_pairs = int(np.count_nonzero(strict))
     if n_pairs == 0:
@@ -502,6 +539,10 @@ def select_model(
     if not quick:
         alternatives += band_refits(frf, machine, fit, CANDIDATE_NFEV)
     struct, dev_cov = structural(lumped, alternatives)
+    if frf.skew is not None and frf.skew.held:  # T_b = T_a + skew: its σ adds to T_b
+        stat = {**stat, "table_dead_time": math.hypot(stat["table_dead_time"], frf.skew.sigma)}
+        lag_cov = lag_cov.copy()
+        lag_cov[-1, -1] += frf.skew.sigma**2
     total = {k: math.hypot(stat[k], struct[k]) for k in LUMPED}
     return Identification(
         fit=dataclasses.replace(fit, selection="validation"), candidates=tuple(candidates),
@@ -566,7 +607,10 @@ def identify_stage(
     clean = without_friction(trace, stage, friction, band[1] * 1.2)
     frf = estimate_frf(clean, machine, segment_length=segment_length,
                        coherence_threshold=coherence_threshold)
-    second = select_model(dataclasses.replace(frf, band=band), machine, coherent_band=frf.band)
+    # the skew as measured on the sweep itself: taking the friction out of the current
+    # changes the low-band ratio of the two responses, which the skew is read from
+    second = select_model(dataclasses.replace(frf, band=band, skew=first.frf.skew), machine,
+                          coherent_band=frf.band)
     return dataclasses.replace(second, friction=friction)
 
 

@@ -4,7 +4,8 @@
 reports
 
 * the residual per octave band of the chosen model (:class:`~.result.ResidualBand`);
-* the model chosen and why, with every candidate's validation error;
+* the model chosen and why, with every candidate's validation error, and the measured
+  encoder skew ``T_b − T_a`` the fits held;
 * warnings, each with a code a program can test:
 
   ``unexplained-mode``
@@ -34,7 +35,13 @@ reports
   ``tooth-pass-resonance``
       a resonance within :data:`TOOTH_PASS_MARGIN` of the expected tooth-pass range
       (when one is given): cutting there excites the stage, and MEDOB's error grows with
-      every mode its two inertias do not hold.
+      every mode its two inertias do not hold;
+  ``unmeasured-skew``
+      too few bins below the first antiresonance to measure the encoder skew
+      (:func:`~.frf.encoder_skew`): the fits chose both dead times freely.
+
+The report also states the measured skew, what the free fit made of it, and whether the
+fits hold it (:func:`~.select.select_model`).
 """
 
 from __future__ import annotations
@@ -108,6 +115,8 @@ class Verdict:
         See the module docstring.
     chain_complete : bool
         False when the chain leaves modes of the band to higher-mode factors.
+    skew : str
+        The measured encoder skew the fits hold (:func:`~.frf.encoder_skew`), or empty.
     """
 
     model: str
@@ -116,6 +125,7 @@ class Verdict:
     bands: tuple[ResidualBand, ...]
     warnings: tuple[VerdictWarning, ...] = field(default_factory=tuple)
     chain_complete: bool = True
+    skew: str = ""
 
     def codes(self) -> tuple[str, ...]:
         """Return the warnings' codes."""
@@ -124,6 +134,8 @@ class Verdict:
     def lines(self) -> list[str]:
         """Plain-text report: model and reason, candidates, residual per band, warnings."""
         out = [f"model: {self.model} — {self.reason}"]
+        if self.skew:
+            out.append(self.skew)
         for label, error, plausible in self.candidates:
             mark = "" if plausible else "  (implausible)"
             out.append(f"  candidate {label}: validation error {error:.4g}{mark}")
@@ -203,6 +215,12 @@ def verdict(
             f"{spec.n_extra} mode(s) of the band are higher-mode factors, not masses: the chain"
             " the Kalman observer uses lacks them (use MEDOB's quality where it matters)"))
     warnings += _coherence(ident)
+    skew = ident.frf.skew
+    if skew is None:
+        warnings.append(VerdictWarning(
+            "unmeasured-skew",
+            "too few bins below the first antiresonance to measure the linear encoder's delay"
+            " behind the motor encoder: the fit chose both dead times freely"))
     for name, label in (("motor_dead_time", "T_a"), ("table_dead_time", "T_b")):
         rho = ident.correlation("lag_time_constant", name)
         sigma = ident.uncertainties[name] * 1e6
@@ -248,4 +266,10 @@ def verdict(
         bands=ident.fit.bands,
         warnings=tuple(warnings),
         chain_complete=chain_complete,
+        skew="" if skew is None else (
+            f"encoder skew T_b − T_a = {skew.value * 1e6:.0f} ± {skew.sigma * 1e6:.0f} µs,"
+            f" measured on the phase of table/motor in {skew.band[0]:.4g}–{skew.band[1]:.4g} Hz"
+            f" ({skew.n_bins} bins); the model fitted with free dead times gave"
+            f" {skew.free * 1e6:.0f} µs"
+            + (": every fit holds the measured skew" if skew.held else ", consistent")),
     )
