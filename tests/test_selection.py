@@ -220,6 +220,9 @@ def test_identification_stage_file_round_trip(tmp_path: Path, member, identified
     assert doc.identification["model_reason"] == ident.reason
     assert doc.identification["correlation_lag_motor_dead_time"] == pytest.approx(
         ident.correlation("lag_time_constant", "motor_dead_time"))
+    assert ident.frf.skew is not None
+    assert doc.identification["encoder_skew"] == pytest.approx(ident.frf.skew.value)
+    assert doc.identification["encoder_skew_held"] is ident.frf.skew.held
     stage = load_stage(path, machine)
     assert stage.comp_order == ident.to_stage().comp_order
     assert stage.comp_damping == pytest.approx(ident.to_stage().comp_damping)

@@ -522,7 +522,8 @@ def save_identification(
     ``[uncertainty]`` carries the total σ (statistical and model structure) of J_r, M_t,
     ω_comp and the dead times; ``[identification]`` adds the chosen model and why, the
     candidates and their validation errors, the correlation of the extra lag with each
-    dead time and the verdict's warnings. Readers of version 1 load it unchanged.
+    dead time, the measured encoder skew (and whether the fits held it) and the verdict's
+    warnings. Readers of version 1 load it unchanged.
 
     Parameters
     ----------
@@ -566,6 +567,10 @@ def save_identification(
     }
     if ident.friction is not None:
         facts["sweep_coulomb_friction"] = ident.friction.coulomb
+    if ident.frf.skew is not None:  # the measured T_b − T_a and whether the fits held it
+        facts["encoder_skew"] = ident.frf.skew.value
+        facts["encoder_skew_uncertainty"] = ident.frf.skew.sigma
+        facts["encoder_skew_held"] = ident.frf.skew.held
     if verdict is not None:
         facts["warnings"] = [f"[{w.code}] {w.message}" for w in verdict.warnings]
         facts["chain_complete"] = verdict.chain_complete
