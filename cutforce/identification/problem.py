@@ -12,6 +12,7 @@ misfit of the mechanics near the top of the band.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import scipy.optimize
@@ -74,10 +75,14 @@ class FitProblem:
         data = self.weights() * np.concatenate([et.real, et.imag, em.real, em.imag])
         if self.skew is None:
             return data
-        weight = SKEW_HOLD * float(np.sqrt(np.sum(self.weights() ** 2))) / 1e-6
         spec = self.spec
         gap = p[spec.index("table_dead_time")] - p[spec.index("motor_dead_time")] - self.skew
-        return np.append(data, weight * gap)
+        return np.append(data, self._skew_weight * gap)
+
+    @cached_property
+    def _skew_weight(self) -> float:
+        """Weight of the skew element per second of ``T_b − T_a`` off (:data:`SKEW_HOLD`)."""
+        return SKEW_HOLD * float(np.sqrt(np.sum(self.weights() ** 2))) / 1e-6
 
     def solve(
         self, p0: np.ndarray, free: np.ndarray, max_nfev: int | None = None

@@ -5,7 +5,7 @@ reports
 
 * the residual per octave band of the chosen model (:class:`~.result.ResidualBand`);
 * the model chosen and why, with every candidate's validation error, and the measured
-  encoder skew ``T_b − T_a`` the fits held;
+  encoder skew ``T_b − T_a`` against the free fit's;
 * warnings, each with a code a program can test:
 
   ``unexplained-mode``
@@ -116,7 +116,8 @@ class Verdict:
     chain_complete : bool
         False when the chain leaves modes of the band to higher-mode factors.
     skew : str
-        The measured encoder skew the fits hold (:func:`~.frf.encoder_skew`), or empty.
+        The line on the measured encoder skew (:func:`~.frf.encoder_skew`): its value, the
+        free fit's and whether the fits hold it; empty where it was not measured.
     """
 
     model: str
