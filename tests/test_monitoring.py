@@ -571,6 +571,61 @@ def test_a_saved_teach_in_loads_with_the_same_band_and_refuses_other_bins(tmp_pa
         TeachIn.load(tmp_path / "ref.json", coarse)
 
 
+def _ringing(seconds: float = 3.0, seed: int = 0, chatter=None) -> MonitorInput:
+    """A good part whose program rings a mode of the axis at the same place every time.
+
+    From 1.40 to 1.55 s (the same stretch of path in every part: the table feeds with the
+    teeth) a 1650 Hz tone of 3 N (halfway between spindle harmonics), what the estimate of
+    family-0-0 shows where its cut enters (at 1.6 kHz); ``chatter(t)`` adds any further
+    force.
+    """
+
+    def extra(t):
+        ring = 3.0 * np.clip(np.minimum(t - 1.40, 1.55 - t) / 0.02, 0.0, 1.0)
+        out = ring * np.sin(2 * np.pi * 1650.0 * t)
+        return out if chatter is None else out + chatter(t)
+
+    return synthetic(seconds, noise=1.0, seed=seed, extra=extra)
+
+
+def test_good_parts_teach_where_the_program_rings_the_axis_and_chatter_is_still_found(
+    tmp_path,
+) -> None:
+    process = ProcessInfo(SPEED, 2)
+
+    def chatter_alarms(data, reference=None):
+        result = monitor_estimate(data, process, sample_period=DT, reference=reference)
+        return [e for e in result.events if e.kind == "chatter"], result.part
+
+    # a first part cannot tell the ring from chatter
+    first, _ = chatter_alarms(_ringing(seed=1))
+    assert len(first) == 1
+    assert 1.40 <= first[0].time < 1.45
+    assert first[0].data["frequency"] == pytest.approx(1650.0, rel=0.005)
+    goods = [chatter_alarms(_ringing(seed=k))[1] for k in range(2, 5)]
+    assert all(np.max(g.chatter) > 0 for g in goods)
+    ref = TeachIn(goods, DEFAULT_CONFIG)
+    # the same ring against the reference: the good parts had it there
+    assert chatter_alarms(_ringing(seed=7), ref)[0] == []
+    # chatter elsewhere, and chatter growing far beyond the ring at the same place, are found
+    for onset in (2.2, 1.45):
+        grow = lambda t, t0=onset: (  # noqa: E731
+            30.0 * np.clip((t - t0) / 0.05, 0.0, 1.0) * np.sin(2 * np.pi * 1234.5 * t))
+        found, _ = chatter_alarms(_ringing(seed=8, chatter=grow), ref)
+        assert len(found) == 1, onset
+        assert onset <= found[0].time
+        assert found[0].detected_at - onset < 0.1
+        assert found[0].data["frequency"] == pytest.approx(1234.5, rel=0.005)
+    # the taught energies survive the reference file; one written before them has none
+    path = ref.save(tmp_path / "ref.json")
+    np.testing.assert_array_equal(TeachIn.load(path, DEFAULT_CONFIG).chatter_limit(),
+                                  ref.chatter_limit())  # fmt: skip
+    old = json.loads(path.read_text())
+    del old["chatter"]
+    (tmp_path / "old.json").write_text(json.dumps(old))
+    assert TeachIn.load(tmp_path / "old.json", DEFAULT_CONFIG).chatter_limit() is None
+
+
 def _one_tooth_dips(times: list[float], flute: int = 1, left: float = 0.3):
     """Flute ``flute`` cuts only ``left`` of its chip on one tooth at each time, then recovers
     (an excursion of the estimate that looks like a breakage for one tooth)."""

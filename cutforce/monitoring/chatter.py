@@ -39,6 +39,22 @@ its time is the start of the first, its frequency the strongest line of the sing
 spectrum (parabolic interpolation on the log spectrum: the double comb's response would
 favour the members of the chatter family that lie halfway between spindle harmonics).
 
+Teach-in
+--------
+Where the program changes its load (entries, exits, depth and width steps, reversals) the
+cut's non-periodic part rings the axis's own modes, and the estimate shows those lines — a
+table–workpiece mode above the identified band (family-0-0, 1.6 kHz: estimate 3–5 N against
+0.5 N of true force in the band), a closed-loop mode near the first resonance (family-0-4,
+190 Hz) — with the chatter energy, the narrow peak and the non-periodicity of chatter,
+4–23× the stable level. A first part cannot tell them from chatter. Good parts of the same
+program show them at the same places of the path: every part keeps the largest hop energy
+of the double comb per path bin (:meth:`ChatterMonitor.profile`, its
+:class:`~cutforce.monitoring.envelope.PartSummary`'s ``chatter``), a teach-in keeps the
+largest over its good parts, and against a reference a hop is a candidate only if it also
+exceeds ``chatter_ratio`` times that taught energy (the larger of its path bin and the
+two next to it). Chatter grows to 10²–10⁵ times the stable level within a few hops of its
+onset, far beyond what the good parts rang with.
+
 Once per revolution
 -------------------
 The once-per-revolution indicator ``var(c)/(2·var(F))`` over the hop (unfiltered comb against
@@ -295,9 +311,17 @@ class ChatterMonitor:
     sample_period : float
         [s].
     config : MonitorConfig
+    taught : ndarray, optional
+        Per path bin (``config.path_bin``), the largest hop energy [N²] a teach-in's good
+        parts showed (:meth:`~cutforce.monitoring.envelope.TeachIn.chatter_limit`: with
+        the neighbouring bins'); a hop must exceed ``chatter_ratio`` times it too. None: a
+        first part.
     """
 
-    def __init__(self, process: ProcessInfo, sample_period: float, config: MonitorConfig) -> None:
+    def __init__(
+        self, process: ProcessInfo, sample_period: float, config: MonitorConfig,
+        taught: NDArray | None = None,
+    ) -> None:  # fmt: skip
         lo, hi = config.chatter_band
         nyquist = 0.5 / sample_period
         if hi >= nyquist:
@@ -311,6 +335,7 @@ class ChatterMonitor:
         self._ring_len = int(2.0 * lag) + 4
         self._sos = _band_pass(lo, hi, 1.0 / sample_period)
         assert self._sos.shape == (2, 6)  # the kernel holds two biquads in locals
+        self._taught = None if taught is None else np.asarray(taught, dtype=np.float64)
         self.reset()
 
     def reset(self) -> None:
@@ -327,15 +352,24 @@ class ChatterMonitor:
         self._hops = 0
         self._last_pass = -2
         self._run_energy = 0.0
+        self._profile = np.zeros(0)
+
+    def profile(self) -> NDArray:
+        """Largest hop energy [N²] of the double comb per path bin so far (0: no valid hop)."""
+        return self._profile.copy()
 
     def process(
-        self, time: NDArray, force: NDArray, valid: NDArray
+        self, time: NDArray, force: NDArray, valid: NDArray, path: NDArray | None = None
     ) -> list[tuple[MonitorEvent, float]]:
         """Consume one chunk; return the chatter events (and the time their hop ended).
 
         Parameters
         ----------
         time, force, valid : ndarray, shape (n,)
+        path : ndarray, shape (n,), optional
+            Path coordinate [m] (:class:`~cutforce.monitoring.path.PathTracker`) of each
+            sample: the hops' energies go to :meth:`profile` by the path bin of their last
+            sample, and a taught energy is looked up there. Without it, neither.
 
         Returns
         -------
@@ -357,6 +391,21 @@ class ChatterMonitor:
         quiet = np.flatnonzero((rows[:, H_CAND] == 0) & (rows[:, H_BAD] == 0)
                                & np.isfinite(rows[:, H_OPR]))  # fmt: skip
         candidates = np.flatnonzero(rows[:, H_CAND] > 0)
+        bins = self._path_bins(time, rows, path)
+        taught_out = np.zeros(n_hops, dtype=bool)  # at or below the taught ring
+        if bins is not None:
+            good = (rows[:, H_BAD] == 0) & np.isfinite(rows[:, H_ENERGY])
+            if bins.size:
+                need = int(bins.max()) + 1
+                if need > self._profile.size:
+                    self._profile = np.concatenate([self._profile,
+                                                    np.zeros(need - self._profile.size)])
+                np.maximum.at(self._profile, bins[good], rows[good, H_ENERGY])
+            if self._taught is not None:
+                limit = np.zeros(n_hops)
+                inside = bins < self._taught.size
+                limit[inside] = self._taught[bins[inside]]
+                taught_out = rows[:, H_ENERGY] <= cfg.chatter_ratio * limit
         # only candidate hops need a look; any other hop ends a run (hop numbers are global,
         # so that runs carry over chunk boundaries exactly)
         for k_snap, h in enumerate(candidates.tolist()):
@@ -368,8 +417,10 @@ class ChatterMonitor:
             if before.size:
                 self._quiet_opr = float(rows[before[-1], H_OPR])
             row = rows[h]
-            freq, peak = _peak(snaps[k_snap], self.sample_period, cfg.chatter_band,
-                               self.info.spindle_frequency)  # fmt: skip
+            freq, peak = math.nan, 0.0  # no closer look where the good parts rang as much
+            if not taught_out[h]:
+                freq, peak = _peak(snaps[k_snap], self.sample_period, cfg.chatter_band,
+                                   self.info.spindle_frequency)  # fmt: skip
             if peak < cfg.chatter_peak or not row[H_OPR] >= cfg.chatter_opr:
                 self._run = 0
                 self._in_chatter = False
@@ -410,3 +461,11 @@ class ChatterMonitor:
             self._quiet_opr = float(rows[quiet[-1], H_OPR])
         self._hops += n_hops
         return out
+
+    def _path_bins(self, time: NDArray, rows: NDArray, path: NDArray | None) -> NDArray | None:
+        """Path bin of each hop's last sample (None without a path)."""
+        if path is None:
+            return None
+        idx = np.searchsorted(time, rows[:, H_T1], side="right") - 1
+        s = path[np.clip(idx, 0, max(path.size - 1, 0))] if path.size else np.zeros(0)
+        return np.floor(s / self.config.path_bin).astype(np.int64)

@@ -23,6 +23,10 @@ the band is ``μ ± max(k·√(1+1/N)·s_b, margin·μ)``; where it does not,
   zero and no air cut can be told from noise);
 * ``envelope`` (warning): the level leaves the band (reported once per excursion).
 
+The good parts also teach the chatter monitor where the program itself rings the axis: the
+largest chatter-band energy per path bin (:meth:`TeachIn.chatter_limit`,
+:mod:`cutforce.monitoring.chatter`, "Teach-in").
+
 The wear trend (:class:`WearTrend`) follows the ratio of each part's mean cutting level to the
 reference's over the bins where both cut: a blunt tool pushes harder (edge forces grow with the
 flank wear land). A rise above ``wear_warning`` is reported with its drift per part and the
@@ -86,6 +90,9 @@ class PartSummary:
         Mean cutting level per bin [N] (NaN: no steady tooth there).
     end_time : float
         Time of the part's last sample [s].
+    chatter : ndarray, shape (n,)
+        Largest chatter-band hop energy [N²] per path bin (the double comb's,
+        :mod:`cutforce.monitoring.chatter`; 0: no valid hop); empty if not recorded.
     """
 
     spindle_speed: float
@@ -95,6 +102,7 @@ class PartSummary:
     profile: PathProfile
     level: NDArray = field(repr=False)
     end_time: float = math.nan
+    chatter: NDArray = field(default_factory=lambda: np.zeros(0), repr=False)
 
 
 class TeachIn:
@@ -151,6 +159,29 @@ class TeachIn:
         # bins that do not cut)
         self.bin_spread = self._bin_spread(levels, counts,
                                            self.floor_spread if floor_dof > 0 else 0.0)
+        # the largest chatter-band energy any good part showed per bin (:mod:`.chatter`)
+        self.chatter = np.zeros(max((p.chatter.size for p in parts), default=0))
+        for p in parts:
+            self.chatter[: p.chatter.size] = np.maximum(self.chatter[: p.chatter.size],
+                                                        np.nan_to_num(p.chatter))  # fmt: skip
+
+    def chatter_limit(self) -> NDArray | None:
+        """Taught chatter-band energy per path bin, with one bin of slack along the path.
+
+        Returns
+        -------
+        ndarray or None
+            Per bin the largest hop energy [N²] of the good parts in it and its two
+            neighbours (:mod:`cutforce.monitoring.chatter`); None if they recorded none (a
+            reference saved before the chatter profile was taught).
+        """
+        c = self.chatter
+        if c.size == 0:
+            return None
+        out = c.copy()
+        out[1:] = np.maximum(out[1:], c[:-1])
+        out[:-1] = np.maximum(out[:-1], c[1:])
+        return out
 
     def _bin_spread(self, levels: NDArray, counts: NDArray, floor: float) -> NDArray:
         """Per-bin spread [N]: the pooled model shrunk towards each bin's own variance.
@@ -236,6 +267,7 @@ class TeachIn:
             "spread": self.spread,
             "floor_spread": self.floor_spread,
             "bin_spread": [float(v) for v in self.bin_spread],
+            "chatter": [float(v) for v in self.chatter],
         }
 
     def save(self, path: str | os.PathLike[str]) -> Path:
@@ -296,12 +328,16 @@ class TeachIn:
             )  # fmt: skip
             parts, spread = int(data["parts"]), float(data["spread"])
             floor_spread = float(data["floor_spread"])
+            # optional: references written before the chatter profile was taught lack it
+            chatter = np.asarray(data.get("chatter", []), dtype=float)
         except (KeyError, TypeError, ValueError) as exc:
             what = f"field {exc}" if isinstance(exc, KeyError) else str(exc)
             raise ValueError(f"{path}: damaged teach-in reference ({what})") from None
         problems = []
         if mean.ndim != 1 or bin_spread.shape != mean.shape:
             problems.append(f"{bin_spread.size} bin spreads for {mean.size} bins")
+        if chatter.ndim != 1 or not np.all(chatter >= 0):  # NaN too
+            problems.append("chatter energies must be a list of numbers >= 0")
         if parts < 1 or not (spread >= 0 and floor_spread >= 0):
             problems.append("parts, spread or floor spread out of range")
         if part.spindle_speed <= 0 or part.flutes < 1:
@@ -317,6 +353,7 @@ class TeachIn:
         ref.spread = spread
         ref.floor_spread = floor_spread
         ref.bin_spread = bin_spread
+        ref.chatter = chatter
         return ref
 
 

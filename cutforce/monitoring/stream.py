@@ -243,7 +243,10 @@ class ToolMonitor:
         self.keep_teeth = keep_teeth
         self.wear = wear if wear is not None or reference is None else WearTrend(reference, config)
         self._teeth = ToothMonitor(process, sample_period, config)
-        self._chatter = ChatterMonitor(process, sample_period, config)
+        self._chatter = ChatterMonitor(
+            process, sample_period, config,
+            taught=reference.chatter_limit() if reference is not None else None,
+        )  # fmt: skip
         self._overload = (
             OverloadMonitor(process.force_limit, config.overload_window, sample_period)
             if process.force_limit is not None
@@ -291,7 +294,7 @@ class ToolMonitor:
         teeth, rows = self._teeth.process(chunk.time, chunk.force, chunk.valid,
                                           chunk.table_position)  # fmt: skip
         events = _tooth_events(rows, self.delay)
-        for event, _ in self._chatter.process(chunk.time, chunk.force, chunk.valid):
+        for event, _ in self._chatter.process(chunk.time, chunk.force, chunk.valid, path):
             events.append(_delayed(event, self.delay))
         if self._overload is not None:
             events.extend(_delayed(e, self.delay) for e in
@@ -323,6 +326,7 @@ class ToolMonitor:
         part = PartSummary(
             self.info.spindle_speed, self.info.flutes, self.config.path_bin,
             self.config.bins_per_tooth, profile, self._envelope.levels(), self._last_t,
+            self._chatter.profile(),
         )  # fmt: skip
         if self.reference is not None:
             reasons = self.reference.first.profile.differences(profile)
