@@ -582,6 +582,12 @@ def test_score_and_output_paths_edge_cases(tmp_path):
     assert folder
     with pytest.raises(ValueError, match="overwrite its input"):
         estimation.output_paths([tmp_path / "x.csv"], tmp_path / "x.csv")
+    # a typo'd suffix is no folder to create; an existing folder of that name is one
+    with pytest.raises(ValueError, match=r"force\.txt: an estimate file must end in \.csv or"):
+        estimation.output_paths([Path("a/cut.csv")], tmp_path / "force.txt")
+    (tmp_path / "run.v2").mkdir()
+    paths, folder = estimation.output_paths([Path("a/cut.csv")], tmp_path / "run.v2")
+    assert (paths, folder) == ([tmp_path / "run.v2" / "cut.force.parquet"], True)
     trace = Trace(time=np.arange(5) * 1e-3, current=np.zeros(5), motor_angle=np.zeros(5),
                   table_position=np.zeros(5), meta=TraceMeta(sample_period=1e-3))
     with pytest.raises(ValueError, match="does not move"):

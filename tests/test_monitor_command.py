@@ -155,6 +155,23 @@ def test_an_estimate_file_is_monitored_like_its_trace(files):
     assert doubt[0] > 0.9 * margin.size
 
 
+def test_an_estimate_made_with_a_relative_path_finds_its_trace_from_elsewhere(
+    files, monkeypatch, tmp_path
+):
+    monkeypatch.chdir(files.root)  # the estimate records the source as given: relative
+    done = invoke("estimate", "broken.parquet", "--machine", files.machine, "--stage",
+                  files.stage, "--friction", files.friction, "--method", "kalman",
+                  "-o", "broken.rel.force.parquet")  # fmt: skip
+    assert done.exit_code == 0, done.output + done.stderr
+    assert load_estimate(files.root / "broken.rel.force.parquet").meta["source"] == (
+        "broken.parquet")
+    monkeypatch.chdir(tmp_path)
+    result, out = monitor(files, files.root / "broken.rel.force.parquet")
+    assert result.exit_code == 0, result.output + result.stderr
+    assert "without table position" not in " ".join(result.stderr.split())
+    assert any(e.kind == "breakage" for e in read_events(out))
+
+
 def test_an_estimate_csv_without_position_warns_and_still_finds_the_breakage(files):
     csv = files.root / "broken.force.csv"
     done = invoke("estimate", files.root / "broken.parquet", "--machine", files.machine,

@@ -579,6 +579,31 @@ def test_motor_angle_in_counts_not_radians(tmp_path: Path, small_rows: list[list
         read_any(path, wrong)
 
 
+@pytest.mark.parametrize(
+    ("factor", "slope"),
+    [(10.0, r"0\.1"), (-1.0, r"-1"), (0.5, r"2")],
+    ids=["scale-typo", "reversed", "wrong-lead"],
+)
+def test_encoders_that_disagree_with_the_screw_lead_are_refused(
+    tmp_path: Path, raw: dict[str, Any], factor: float, slope: str
+) -> None:
+    path = write_csv(tmp_path / "enc.csv", raw, ",")
+    lead = 0.005  # the paper2016 preset's, which logged this cut
+    trace = read_any(path, MAPPING, screw_lead=lead)  # the right scales agree
+    assert np.ptp(trace.table_position) > 0.1e-3  # enough travel to be judged
+    wrong = MAPPING.model_copy(
+        update={"motor_angle": ColumnMap(column="motor_enc_cnt", scale=factor * RAD_PER_COUNT)}
+    )
+    with pytest.raises(
+        ImplausibleSignalError,
+        match=rf"enc\.csv: the table \(column 'scale_pos_nm'\) moved {slope}\d* times what the"
+        r" motor angle \(column 'motor_enc_cnt'\) times the screw lead 5 mm/rev says, up to"
+        r" row \d+; .*check signals\.motor_angle\.scale",
+    ):
+        read_any(path, wrong, screw_lead=lead)
+    read_any(path, wrong)  # without the lead the encoders are not compared
+
+
 def test_encoder_wrap_is_refused(tmp_path: Path, small_rows: list[list[str]]) -> None:
     rows = [list(r) for r in small_rows]
     for r in rows[150:]:

@@ -122,8 +122,9 @@ def run_estimate(job: EstimateJob) -> EstimateSummary:
     estimator = StreamingEstimator(job.stage, job.friction, job.settings)
     scores = StreamingScore()
     stream = open_trace(job.source, job.machine.signals, resample=job.resample,
-                        chunk_size=job.chunk_size)
-    meta: dict[str, Any] = {"source": str(job.source), **job.provenance}
+                        chunk_size=job.chunk_size, screw_lead=job.machine.screw_lead)
+    meta: dict[str, Any] = {"source": str(job.source),
+                            "source_absolute": os.path.abspath(job.source), **job.provenance}
     with EstimateWriter(job.output, meta) as writer:
         for chunk in read_ahead(stream):  # the next chunk is parsed while this one works
             if not writer.rows and "resample" in chunk.meta.extra:
@@ -252,10 +253,15 @@ def output_paths(
 
     ``output`` is a file for one input if it ends in ``.csv`` or ``.parquet`` (and is not
     an existing folder), else a folder. Returns the outputs and whether it is a folder.
-    A ``ValueError`` refuses a file name for several inputs, two inputs that would write
-    the same file, and an output that is its own input.
+    A ``ValueError`` refuses a file name for several inputs, any other suffix unless the
+    folder exists (``-o force.txt`` is a typo, not a folder to create), two inputs that
+    would write the same file, and an output that is its own input.
     """
     as_file = output.suffix.lower() in OUTPUT_SUFFIXES and not output.is_dir()
+    if not as_file and output.suffix and not output.is_dir():
+        raise ValueError(f"{output}: an estimate file must end in"
+                         f" {' or '.join(sorted(OUTPUT_SUFFIXES))}; a folder for the outputs"
+                         " must exist already if its name has a suffix")  # fmt: skip
     if as_file and len(inputs) > 1:
         raise ValueError(f"{output}: {len(inputs)} inputs need a folder for -o, not a file name")
     paths = [output] if as_file else [output / f"{p.stem}.force.{fmt}" for p in inputs]

@@ -40,7 +40,8 @@ def read_trace(
     path : path-like
         A cutforce trace or a CNC export (:func:`~cutforce.io.read_any`).
     machine : Machine
-        The machine file: its ``[signals]`` table maps the file's columns.
+        The machine file: its ``[signals]`` table maps the file's columns; with its screw
+        lead the two encoders must agree (:class:`~cutforce.io.validate.PlausibilityChecker`).
     reference : bool
         Read ``[signals] force`` (a dynamometer) as ``force_measured``; False ignores it,
         so that runs logged without a dynamometer read with the same machine file.
@@ -57,7 +58,8 @@ def read_trace(
     ValueError
         One line naming the file, the column and the row.
     """
-    return read_any(path, _mapping(machine, reference), resample=resample).without_truth()
+    return read_any(path, _mapping(machine, reference), resample=resample,
+                    screw_lead=machine.screw_lead).without_truth()
 
 
 def read_traces(
@@ -103,6 +105,7 @@ class TraceFile:
     def __call__(self) -> Iterator[Trace]:
         """Open the file and yield its chunks."""
         stream = open_trace(self.path, _mapping(self.machine, self.reference),
-                            resample=self.resample, chunk_size=self.chunk_size)
+                            resample=self.resample, chunk_size=self.chunk_size,
+                            screw_lead=self.machine.screw_lead)  # fmt: skip
         for chunk in stream:
             yield chunk.without_truth()

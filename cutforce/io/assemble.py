@@ -102,6 +102,9 @@ class TraceStream:
         Bring channels of different sample periods onto the finest one.
     chunk_size : int, optional
         About how many samples a chunk holds; None: the whole file in one chunk.
+    screw_lead : float, optional
+        The machine's lead [m/rev]: the motor and table encoders must agree
+        (:class:`~cutforce.io.validate.PlausibilityChecker`).
 
     Attributes
     ----------
@@ -131,6 +134,7 @@ class TraceStream:
         allow_gaps: bool = False,
         resample: str | None = None,
         chunk_size: int | None = DEFAULT_CHUNK_SIZE,
+        screw_lead: float | None = None,
     ) -> None:
         if resample is not None and resample not in RESAMPLE_METHODS:
             raise ValueError(
@@ -160,7 +164,7 @@ class TraceStream:
         self.channels = {s.channel: s.info for s in self.specs}
         self.provenance: dict[str, Any] = {}
         self.time_base: TimeBase | None = None
-        self._plausible = PlausibilityChecker(self.path, self.columns)
+        self._plausible = PlausibilityChecker(self.path, self.columns, screw_lead)
         self._chunk_meta: TraceMeta | None = None
 
     # -----------------------------------------------------------------------------------------

@@ -62,6 +62,7 @@ def read_any(
     *,
     allow_gaps: bool = False,
     resample: str | None = None,
+    screw_lead: float | None = None,
 ) -> Trace:
     """Read a trace from any supported file (see the module docstring for the formats).
 
@@ -76,6 +77,9 @@ def read_any(
     resample : {"hold", "linear"}, optional
         Bring mapped channels of different sample periods onto the finest one
         (:mod:`cutforce.io.assemble`); None refuses them.
+    screw_lead : float, optional
+        The machine's lead [m/rev]: the motor angle and the table position must agree
+        (:class:`~cutforce.io.validate.PlausibilityChecker`).
 
     Returns
     -------
@@ -89,7 +93,8 @@ def read_any(
         base, channels of different rates (without ``resample``) or implausible signal; the
         one-line message names file, column and row.
     """
-    return read_file(path, mapping, allow_gaps=allow_gaps, resample=resample).trace
+    return read_file(path, mapping, allow_gaps=allow_gaps, resample=resample,
+                     screw_lead=screw_lead).trace
 
 
 def read_file(
@@ -98,6 +103,7 @@ def read_file(
     *,
     allow_gaps: bool = False,
     resample: str | None = None,
+    screw_lead: float | None = None,
 ) -> ReadResult:
     """Like :func:`read_any`, but also return the format, time base and source columns.
 
@@ -109,8 +115,9 @@ def read_file(
     """
     # Read in large chunks and joined: the checks' temporaries stay one chunk big.
     return open_trace(
-        path, mapping, allow_gaps=allow_gaps, resample=resample, chunk_size=BATCH_CHUNK_SIZE
-    ).read()
+        path, mapping, allow_gaps=allow_gaps, resample=resample, chunk_size=BATCH_CHUNK_SIZE,
+        screw_lead=screw_lead,
+    ).read()  # fmt: skip
 
 
 def open_trace(
@@ -120,6 +127,7 @@ def open_trace(
     chunk_size: int | None = DEFAULT_CHUNK_SIZE,
     allow_gaps: bool = False,
     resample: str | None = None,
+    screw_lead: float | None = None,
 ) -> TraceStream:
     """Open a trace file for reading in validated chunks (constant memory).
 
@@ -140,6 +148,8 @@ def open_trace(
         Accept missing samples.
     resample : {"hold", "linear"}, optional
         See :func:`read_any`.
+    screw_lead : float, optional
+        See :func:`read_any`.
 
     Returns
     -------
@@ -153,5 +163,5 @@ def open_trace(
     """
     return TraceStream(
         open_source(path), mapping, allow_gaps=allow_gaps, resample=resample,
-        chunk_size=chunk_size,
+        chunk_size=chunk_size, screw_lead=screw_lead,
     )  # fmt: skip

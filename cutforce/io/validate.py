@@ -9,7 +9,14 @@ column and the row (:mod:`cutforce.io.errors`); time axes are checked by
 Plausibility limits catch a wrong ``scale`` in the machine file's ``[signals]`` table (mA read
 as A, nm as µm) and encoder wrap-around: a current above :data:`MAX_CURRENT`, a table that
 travels further than :data:`MAX_STROKE`, or a motor angle step that implies more than
-:data:`MAX_MOTOR_SPEED`.
+:data:`MAX_MOTOR_SPEED`. Given the screw lead, the two encoders must also agree: a
+full-closed ball-screw axis moves the table by the motor angle times ``lead/2π``, to within
+its elastic deflection (micrometres), so that once the table has travelled
+:data:`AGREEMENT_TRAVEL` the least-squares slope of table position on that motor travel must
+lie within :data:`AGREEMENT_TOLERANCE` of 1 — a scale off by a factor (a unit typo, counts
+per revolution for per-millimetre), a wrong lead or a reversed encoder does not (simulated
+stages: 1.000 on idling runs and cuts, 1.002–1.009 on sweeps, whose table moves by its
+resonances too).
 """
 
 from __future__ import annotations
@@ -41,6 +48,8 @@ from cutforce.io.timebase import (
 from cutforce.trace import Trace
 
 __all__ = [
+    "AGREEMENT_TOLERANCE",
+    "AGREEMENT_TRAVEL",
     "MAX_CURRENT",
     "MAX_MOTOR_SPEED",
     "MAX_STROKE",
@@ -71,6 +80,10 @@ MAX_STROKE = 2.0
 """Largest plausible table travel within one trace [m]."""
 MAX_MOTOR_SPEED = 20_000.0
 """Largest plausible motor speed [min^-1]."""
+AGREEMENT_TRAVEL = 0.1e-3
+"""Table travel [m] from which the encoders' agreement is judged."""
+AGREEMENT_TOLERANCE = 0.05
+"""Largest relative deviation of the table-on-motor travel slope from 1."""
 
 
 # ---------------------------------------------------------------------------------------------
@@ -89,15 +102,24 @@ class PlausibilityChecker:
         The file, for messages.
     columns : dict, optional
         Source column of each channel, for messages.
+    screw_lead : float, optional
+        The machine's lead [m/rev]: the two encoders are compared (module docstring).
     """
 
-    def __init__(self, path: str, columns: dict[str, str] | None = None) -> None:
+    def __init__(
+        self, path: str, columns: dict[str, str] | None = None, screw_lead: float | None = None
+    ) -> None:
         self.path = path
         self.columns = columns or {}
+        self.screw_lead = screw_lead
         self._low = math.inf
         self._high = -math.inf
         self._angle: float | None = None
         self._time: float | None = None
+        # sums for the slope of table position on motor travel, about the first sample
+        self._origin: tuple[float, float] | None = None
+        self._sums = np.zeros(5)  # n, Σx, Σy, Σx², Σxy
+        self._agreed = False
 
     def _source(self, name: str) -> str:
         return f"column {self.columns.get(name, name)!r}"
@@ -121,7 +143,8 @@ class PlausibilityChecker:
             For a current above :data:`MAX_CURRENT`, a table travel beyond
             :data:`MAX_STROKE` or a motor-angle step implying more than
             :data:`MAX_MOTOR_SPEED`; the message names the column, the row and the
-            ``[signals]`` scale to check.
+            ``[signals]`` scale to check; or, given the screw lead, for encoders that
+            disagree (naming both columns, their scales and the lead).
         """
         over = np.flatnonzero(np.abs(current) > MAX_CURRENT)
         if over.size:
@@ -163,6 +186,35 @@ class PlausibilityChecker:
                     "min^-1: check signals.motor_angle.scale (or a wrapping encoder count)"
                 )
             self._angle, self._time = float(motor_angle[-1]), float(time[-1])
+        if self.screw_lead is not None and motor_angle.size and not self._agreed:
+            self._agreement(motor_angle, table_position, wheres)
+
+    def _agreement(
+        self, motor_angle: np.ndarray, table_position: np.ndarray, wheres: dict[str, Where]
+    ) -> None:
+        """Accumulate the encoders' travel and judge their slope once the table moved."""
+        assert self.screw_lead is not None
+        if self._origin is None:
+            self._origin = (float(motor_angle[0]), float(table_position[0]))
+        x = (motor_angle - self._origin[0]) * (self.screw_lead / (2.0 * math.pi))
+        y = table_position - self._origin[1]
+        self._sums += (x.size, x.sum(), y.sum(), np.dot(x, x), np.dot(x, y))
+        if self._high - self._low < AGREEMENT_TRAVEL:
+            return
+        n, sx, sy, sxx, sxy = self._sums
+        var = sxx - sx * sx / n
+        slope = (sxy - sx * sy / n) / var if var > 0 else math.nan
+        self._agreed = True  # judged once, on the first stretch with enough travel
+        if abs(slope - 1.0) <= AGREEMENT_TOLERANCE:
+            return
+        table = wheres["table_position"].row(table_position.size - 1)
+        raise ImplausibleSignalError(
+            f"{self.path}: the table ({self._source('table_position')}) moved {slope:.4g}"
+            f" times what the motor angle ({self._source('motor_angle')}) times the screw lead"
+            f" {self.screw_lead * 1e3:g} mm/rev says, up to {table}; a full-closed axis moves"
+            f" within {AGREEMENT_TOLERANCE:.0%} of 1: check signals.motor_angle.scale,"
+            " signals.table_position.scale (units, sign) and drive.screw_lead"
+        )
 
 
 def check_plausible(

@@ -205,10 +205,23 @@ def _from_estimate(path: Path, machine: Machine) -> MonitorFile:
 
 def _source_position(path: Path, meta: dict, machine: Machine, n: int, delay: float,
                      period: float, warnings: list[str]) -> np.ndarray | None:  # fmt: skip
-    """Return the table position of the trace an estimate was made from, on its time stamps."""
+    """Return the table position of the trace an estimate was made from, on its time stamps.
+
+    The recorded ``source`` is the path the estimate was made with, relative to wherever
+    ``cutforce estimate`` ran: it is looked for where it was then (``source_absolute``),
+    as given, then beside the estimate file (a results folder moved with its traces); where
+    none holds it, None.
+    """
     source = meta.get("source")
-    if not source or not Path(source).is_file():
+    if not source:
         return None
+    candidates = [Path(source), path.parent / source]
+    if meta.get("source_absolute"):
+        candidates.insert(0, Path(meta["source_absolute"]))
+    found = [c for c in candidates if c.is_file()]
+    if not found:
+        return None
+    source = str(found[0])
     trace = read_trace(source, machine, reference=False, resample=meta.get("resample"))
     if len(trace) != n:
         warnings.append(f"{path}: its source {source} has {len(trace)} samples, the estimate"
