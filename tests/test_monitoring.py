@@ -496,6 +496,22 @@ def test_spindle_speed_off_by_more_than_two_percent_warns_naming_both() -> None:
     assert any("disagrees" in w for w in result.warnings)
 
 
+@pytest.mark.parametrize(("cut", "given", "warns"), [(2, 2, False), (2, 4, True), (3, 2, True),
+                                                     (3, 3, False), (4, 2, True)])
+def test_a_flute_count_the_force_contradicts_warns(cut: int, given: int, warns: bool) -> None:
+    # a cut with ``cut`` flutes and runout, monitored as a tool of ``given`` flutes at the
+    # right speed
+    data = synthetic(2.0, flutes=cut, amplitude=lambda t: np.tile(
+        1.0 + 0.1 * np.cos(2 * np.pi * np.arange(cut) / cut), (t.size, 1)))
+    result = monitor_estimate(data, ProcessInfo(SPEED, given), sample_period=DT)
+    flutes = [w for w in result.warnings if "check --flutes" in w]
+    assert bool(flutes) == warns, result.warnings
+    if warns:  # the line named is a spindle harmonic that is no harmonic of the given teeth
+        k = int(flutes[0].split(" Hz, ")[1].split("x the spindle frequency")[0])
+        assert k % given != 0
+        assert f"{k * SPEED / 60.0:.1f} Hz" in flutes[0]
+
+
 # -- streaming ---------------------------------------------------------------------------------
 
 

@@ -30,6 +30,9 @@ MAX_FLUTES = 8
 MAX_SAMPLES = 2**16
 #: A harmonic sum below this multiple of its median over the band is no tooth-pass line.
 MIN_STRENGTH = 20.0
+#: A spindle harmonic that is no tooth-pass harmonic with this multiple of the tooth pass's
+#: power says the flute count is wrong (:func:`check_spindle_speed`).
+FLUTE_DOMINANCE = 2.0
 
 
 @dataclass(frozen=True)
@@ -118,6 +121,12 @@ def find_tooth_pass(
     ValueError
         If fewer than 0.1 s of valid samples exist.
     """
+    power, df = _periodogram(force, valid, sample_period)
+    return _find(power, df, sample_period, flutes, near, band)
+
+
+def _periodogram(force: NDArray, valid: NDArray, sample_period: float) -> tuple[NDArray, float]:
+    """Hann periodogram (4× zero-padded) of the longest valid stretch, and its bin [Hz]."""
     x = _longest_valid(force, valid)
     if x.size * sample_period < 0.1:
         raise ValueError("the spindle speed needs at least 0.1 s of valid force estimate")
@@ -127,7 +136,14 @@ def find_tooth_pass(
     x = x - np.polyval(np.polyfit(np.arange(x.size), x, 1), np.arange(x.size))
     n_fft = 4 * x.size
     power = np.abs(np.fft.rfft(x * np.hanning(x.size), n_fft)) ** 2
-    df = 1.0 / (n_fft * sample_period)
+    return power, 1.0 / (n_fft * sample_period)
+
+
+def _find(
+    power: NDArray, df: float, sample_period: float, flutes: int | None,
+    near: float | None, band: tuple[float, float],
+) -> SpindleEstimate:  # fmt: skip
+    """:func:`find_tooth_pass` on a periodogram."""
     lo, hi = (0.85 * near, 1.15 * near) if near else band
     hi = min(hi, 0.5 / sample_period / HARMONICS)
     grid = np.arange(max(lo, 2 * df), hi, df)
@@ -142,10 +158,7 @@ def find_tooth_pass(
     # refine on the strongest harmonic: its peak, parabolic on the log spectrum, divided by h
     best_h, best_p, best_f = 1, -1.0, f0
     for h in range(1, HARMONICS + 1):
-        i = round(h * f0 / df)
-        w = max(2, round(0.01 * h * f0 / df))
-        seg = power[max(i - w, 1) : i + w + 1]
-        j = int(np.argmax(seg)) + max(i - w, 1)
+        j = _line(power, df, h * f0)
         if power[j] > best_p and 0 < j < power.size - 1:
             a, b, c = np.log(power[j - 1 : j + 2] + 1e-300)
             off = 0.5 * (a - c) / (a - 2 * b + c) if (a - 2 * b + c) < 0 else 0.0
@@ -156,6 +169,14 @@ def find_tooth_pass(
         z = _flutes_from_runout(power, df, f_tp)
     speed = None if z is None else 60.0 * f_tp / z
     return SpindleEstimate(float(f_tp), z, speed, strength)
+
+
+def _line(power: NDArray, df: float, f: float) -> int:
+    """Bin of the strongest line within ±1 % (at least two bins) of ``f``."""
+    i = round(f / df)
+    w = max(2, round(0.01 * f / df))
+    lo = max(i - w, 1)
+    return int(np.argmax(power[lo : i + w + 1])) + lo
 
 
 def _flutes_from_runout(power: NDArray, df: float, f_tp: float) -> int | None:
@@ -192,12 +213,13 @@ def check_spindle_speed(
     SpindleCheck
     """
     given = process.tooth_pass_frequency
+    power, df = _periodogram(force, valid, sample_period)
     # near the given tooth pass first (±15 %): a broken flute or runout put lines at the
     # spindle frequency too, which must not be taken for the tooth pass
-    est = find_tooth_pass(force, valid, sample_period, flutes=process.flutes, near=given)
+    est = _find(power, df, sample_period, process.flutes, given, (0.0, 0.0))
     if est.strength < MIN_STRENGTH:
-        wide = find_tooth_pass(force, valid, sample_period, flutes=process.flutes,
-                               band=(0.25 * given, 4.0 * given))  # fmt: skip
+        wide = _find(power, df, sample_period, process.flutes, None,
+                     (0.25 * given, 4.0 * given))  # fmt: skip
         if wide.strength >= MIN_STRENGTH:
             est = wide
     dev = est.tooth_pass_frequency / given - 1.0
@@ -214,5 +236,33 @@ def check_spindle_speed(
             f" pass {given:.1f} Hz) disagrees by {dev * 100:+.1f} % with the tooth pass"
             f" {est.tooth_pass_frequency:.1f} Hz in the force ({est.spindle_speed:.0f} min^-1)"
         )
+    else:
+        warning = _flute_warning(power, df, process, est.tooth_pass_frequency)
     return SpindleCheck(process, est, float(dev), warning)
+
+
+def _flute_warning(power: NDArray, df: float, process: ProcessInfo, f_tp: float) -> str | None:
+    """Warn where a spindle harmonic that is no tooth-pass harmonic outweighs the tooth pass.
+
+    The spindle harmonics ``k·f_tp/z`` (k ≤ 2z) carry the cut: the tooth pass and its
+    harmonics (k a multiple of z) and, with runout, the others, weaker. Where one of the
+    others has :data:`FLUTE_DOMINANCE` times the tooth pass's power, the count is wrong (a
+    2-flute cut given as 4 flutes has its tooth pass at half the given one, which is its
+    second harmonic; a 4-flute cut given as 2 has only runout at the given one), or a flute
+    does not cut (broken).
+    """
+    z = process.flutes
+    f_sp = f_tp / z
+    if 2 * z * f_sp * 1.01 >= df * (power.size - 1):
+        return None
+    lines = [float(power[_line(power, df, k * f_sp)]) for k in range(1, 2 * z + 1)]
+    tooth = lines[z - 1]
+    k = int(np.argmax([p if (j + 1) % z else -1.0 for j, p in enumerate(lines)])) + 1
+    if z == 1 or not lines[k - 1] > FLUTE_DOMINANCE * tooth:
+        return None
+    return (f"the force's strongest line is at {k * f_sp:.1f} Hz, {k}x the spindle frequency"
+            f" of {process.spindle_speed:g} min^-1 ({lines[k - 1] / tooth:.1f}x the power at"
+            f" the tooth pass {f_tp:.1f} Hz of {z} flutes): the flute count does not fit the"
+            " force (check --flutes), or a flute does not cut; breakage and chipping are"
+            f" judged per tooth of {z} flutes")
 
