@@ -6,6 +6,7 @@ import dataclasses
 import itertools
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -640,6 +641,32 @@ def test_good_parts_teach_where_the_program_rings_the_axis_and_chatter_is_still_
     del old["chatter"]
     (tmp_path / "old.json").write_text(json.dumps(old))
     assert TeachIn.load(tmp_path / "old.json", DEFAULT_CONFIG).chatter_limit() is None
+
+
+def test_a_reference_whose_chatter_alarm_the_other_good_parts_share_is_taught() -> None:
+    from cutforce.cli.monitor import _Done, _teach
+
+    def done(name, data):
+        result = monitor_estimate(data, ProcessInfo(SPEED, 2), sample_period=DT)
+        return _Done(name, "reference", result, 3.0, ())
+
+    rings = [done(f"good{k}", _ringing(seed=k)) for k in range(3)]
+    assert all([e.kind for e in d.result.events] == ["chatter"] for d in rings)
+    notes: list[str] = []
+    taught = _teach(rings, [Path(d.name) for d in rings], notes)
+    assert taught.parts == 3
+    assert len(notes) == 3
+    assert "good0: chatter alarm at 1.4" in notes[0]
+    assert "taught as the program's own" in notes[0]
+    with pytest.raises(ValueError, match=r"good0: not a good part to teach: chatter alarm .*one"
+                       r" good part alone"):  # fmt: skip
+        _teach(rings[:1], [Path("good0")], [])
+    grow = lambda t: 30.0 * np.clip((t - 2.2) / 0.05, 0, 1) * np.sin(  # noqa: E731
+        2 * np.pi * 1234.5 * t)
+    chattered = done("bad", _ringing(seed=5, chatter=grow))
+    with pytest.raises(ValueError, match=r"bad: not a good part to teach: chatter alarm at 2\.2"
+                       r".*no other good part rang as much there"):  # fmt: skip
+        _teach([*rings, chattered], [Path("x")], [])
 
 
 def _one_tooth_dips(times: list[float], flute: int = 1, left: float = 0.3):

@@ -207,6 +207,7 @@ def monitor_command(
         reference: TeachIn | None = None
         wear: WearTrend | None = None
         refs = ", ".join(map(str, references))
+        taught_notes: list[str] = []
         if reference_file is not None:  # taught before: the same checks as fresh references
             reference = TeachIn.load(reference_file, DEFAULT_CONFIG)
             refs = str(reference_file)
@@ -218,7 +219,7 @@ def monitor_command(
         with TraceProgress(err, "monitoring") as progress:
             for k, (path, role) in enumerate(inputs):
                 if role == "part" and references and reference is None:
-                    reference = _teach([d for d in done if d.role == "reference"], references)
+                    reference = _teach(done, references, taught_notes)
                     wear = WearTrend(reference, DEFAULT_CONFIG)
                 read = read_monitor_input(path, files.machine, files.stage, files.settings,
                                           files.friction, resample)  # fmt: skip
@@ -235,22 +236,23 @@ def monitor_command(
                 except ValueError as exc:
                     raise ValueError(f"{path}: {exc} (reference {refs})") from None
                 notes += [f"{path}: {w}" for w in result.warnings]
-                if role == "reference":
-                    alarms = [e for e in result.events if e.severity == "alarm"]
+                if role == "reference":  # chatter alarms are judged against the others
+                    alarms = [e for e in result.events
+                              if e.severity == "alarm" and e.kind != "chatter"]  # fmt: skip
                     if alarms:
-                        e = alarms[0]
-                        raise ValueError(f"{path}: not a good part to teach: {e.kind} alarm at"
-                                         f" {e.time:.4f} s ({e.detail})")
+                        raise ValueError(_not_good(path, alarms[0]))
                 duration = float(read.data.time[-1] - read.data.time[0])
                 done.append(_Done(str(path), role, result, duration, tuple(notes)))
                 kept.append(read)
                 progress((k + 1) / len(inputs))
         if references and reference is None:  # only references were monitored
-            reference = _teach(done, references)
+            reference = _teach(done, references, taught_notes)
         events = [e for d in done for e in _tagged(d.result.events, d.name, d.role)]
         for d in done:
             for message in d.warnings:
                 warn(err, message)
+        for message in taught_notes:
+            warn(err, message)
         if save_reference is not None and reference is not None:
             reference.save(save_reference)
         if output is not None:
@@ -278,12 +280,39 @@ def monitor_command(
                   highlight=False, soft_wrap=True)  # fmt: skip
 
 
-def _teach(done: Sequence[_Done], references: Sequence[Path]) -> TeachIn:
-    """Learn the references (one program: else a ValueError naming the files)."""
+def _not_good(path: object, event: MonitorEvent) -> str:
+    return (f"{path}: not a good part to teach: {event.kind} alarm at {event.time:.4f} s"
+            f" ({event.detail})")
+
+
+def _teach(done: Sequence[_Done], references: Sequence[Path], notes: list[str]) -> TeachIn:
+    """Learn the references (one program: else a ValueError naming the files).
+
+    A reference's chatter alarm is the program's own where the other references rang as
+    much at that place of the path (an entry, a step: :mod:`cutforce.monitoring.chatter`,
+    "Teach-in"), and it is taught with a warning; one that no other reference shows (or a
+    single reference's) refuses the reference. The warnings go to ``notes``.
+    """
     from cutforce.monitoring import DEFAULT_CONFIG, TeachIn
 
+    refs = [d for d in done if d.role == "reference"]
     try:
-        return TeachIn([d.result.part for d in done if d.role == "reference"], DEFAULT_CONFIG)
+        taught = TeachIn([d.result.part for d in refs], DEFAULT_CONFIG)
+        for k, d in enumerate(refs):
+            chatter = [e for e in d.result.events if e.kind == "chatter"]
+            if not chatter:
+                continue
+            others = [r.result.part for j, r in enumerate(refs) if j != k]
+            judge = TeachIn(others, DEFAULT_CONFIG) if others else None
+            for e in chatter:
+                if judge is None or not judge.rang_as_much(e):
+                    why = "no other good part rang as much there" if others else (
+                        "one good part alone cannot show that it is the program's own")
+                    raise ValueError(_not_good(d.name, e) + f"; {why}")
+            notes.extend(
+                f"{d.name}: chatter alarm at {e.time:.4f} s taught as the program's own (the"
+                f" other good parts rang as much there): {e.detail}" for e in chatter)
     except ValueError as exc:
         names = ", ".join(map(str, references))
         raise ValueError(f"references {names}: {exc}") from None
+    return taught

@@ -437,6 +437,16 @@ class ChatterMonitor:
             if self._run >= cfg.chatter_hops and not self._in_chatter:
                 self._in_chatter = True
                 ratio = float(row[H_ENERGY] / row[H_BASE]) if row[H_BASE] > 0 else math.inf
+                data = {
+                    "frequency": freq,
+                    "peak_ratio": peak,
+                    "once_per_revolution": float(row[H_OPR]),
+                    "once_per_revolution_stable": self._quiet_opr,
+                    "energy": float(row[H_ENERGY]),
+                    "unit": "energy ratio",
+                }
+                if bins is not None:  # where along the path: the deciding hop's bin
+                    data["path_bin"] = int(bins[h])
                 event = MonitorEvent(
                     time=self._run_start,
                     kind="chatter",
@@ -448,13 +458,7 @@ class ChatterMonitor:
                         f" stable level, spectral peak {peak:.0f}x the band median"
                     ),
                     detected_at=float(row[H_T1]),
-                    data={
-                        "frequency": freq,
-                        "peak_ratio": peak,
-                        "once_per_revolution": float(row[H_OPR]),
-                        "once_per_revolution_stable": self._quiet_opr,
-                        "unit": "energy ratio",
-                    },
+                    data=data,
                 )
                 out.append((event, float(row[H_T1])))
         if quiet.size:

@@ -201,6 +201,28 @@ class TeachIn:
         nu0 = self.config.envelope_prior_weight
         return np.sqrt((nu0 * model2 + dof * own) / (nu0 + dof))
 
+    def rang_as_much(self, event: MonitorEvent) -> bool:
+        """Whether the good parts rang as much where a chatter event was decided.
+
+        Parameters
+        ----------
+        event : MonitorEvent
+            A chatter event with ``data["energy"]`` and ``data["path_bin"]`` (of a monitor
+            that knew the path).
+
+        Returns
+        -------
+        bool
+            True if the event's energy is at most ``chatter_ratio`` times the taught one
+            there (:meth:`chatter_limit`): against this reference it would not have been
+            raised.
+        """
+        limit = self.chatter_limit()
+        b = event.data.get("path_bin")
+        if limit is None or b is None or not 0 <= b < limit.size:
+            return False
+        return bool(event.data["energy"] <= self.config.chatter_ratio * limit[b])
+
     def band(self) -> tuple[NDArray, NDArray]:
         """Lower and upper limit of the level per bin [N].
 
