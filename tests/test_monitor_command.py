@@ -148,6 +148,13 @@ def test_an_estimate_file_is_monitored_like_its_trace(files):
     assert result.exit_code == 0, result.output + result.stderr
     assert read_events(out) == [
         type(e)(**{**e.__dict__, "data": {**e.data, "file": str(est)}}) for e in expected]
+    # nothing is estimated here: no friction map is asked for (or checked against --method)
+    bare = invoke("monitor", est, "--machine", files.machine, "--stage", files.stage,
+                  "--method", "medob", "--spindle-speed", SPEED, "--flutes", 2, "-o", out)
+    assert bare.exit_code == 0, bare.output + bare.stderr
+    assert "friction" not in bare.stderr
+    assert read_events(out) == [
+        type(e)(**{**e.__dict__, "data": {**e.data, "file": str(est)}}) for e in expected]
     # the friction margin goes along: in doubt only into the stop at the end of the move
     margin = load_estimate(est).columns["friction_margin"]
     doubt = np.flatnonzero(margin > 0.0)

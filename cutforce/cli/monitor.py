@@ -172,6 +172,7 @@ def monitor_command(
     alarms or not; 1 on bad input, and then nothing is written. --reference GOOD traces are
     taught first; --save-reference keeps what they taught, --reference-file uses it later.
     """
+    from cutforce.machine import load_machine
     from cutforce.monitoring import (
         DEFAULT_CONFIG,
         ProcessInfo,
@@ -181,6 +182,7 @@ def monitor_command(
         read_monitor_input,
         write_events,
     )
+    from cutforce.monitoring.inputs import is_estimate_file
 
     console, err = Console(), stderr()
     if reference_file is not None and references:
@@ -200,7 +202,13 @@ def monitor_command(
         for path in written:
             if path is not None and not path.absolute().parent.is_dir():
                 raise FileNotFoundError(f"{path}: directory {str(path.parent)!r} does not exist")
-        files = load_estimator(machine_path, stage_path, friction_path, method, err)
+        # estimate files were estimated already: the stage and the friction map are for traces
+        files = None
+        if all(is_estimate_file(p) for p, _ in inputs):
+            machine = load_machine(machine_path)
+        else:
+            files = load_estimator(machine_path, stage_path, friction_path, method, err)
+            machine = files.machine
         process = ProcessInfo(spindle_speed, flutes, force_limit)
         done: list[_Done] = []
         kept = []  # (input, MonitorFile) for the report
@@ -221,8 +229,11 @@ def monitor_command(
                 if role == "part" and references and reference is None:
                     reference = _teach(done, references, taught_notes)
                     wear = WearTrend(reference, DEFAULT_CONFIG)
-                read = read_monitor_input(path, files.machine, files.stage, files.settings,
-                                          files.friction, resample)  # fmt: skip
+                read = read_monitor_input(
+                    path, machine, files.stage if files else None,
+                    files.settings if files else None, files.friction if files else None,
+                    resample,
+                )  # fmt: skip
                 notes = list(read.warnings)
                 if not read.has_path and role == "reference":
                     raise ValueError(f"{path}: a reference needs the table position (an"

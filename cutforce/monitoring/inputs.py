@@ -125,8 +125,8 @@ def is_estimate_file(path: str | os.PathLike[str]) -> bool:
 def read_monitor_input(
     path: str | os.PathLike[str],
     machine: Machine,
-    stage: StageParameters,
-    settings: EstimatorSettings,
+    stage: StageParameters | None,
+    settings: EstimatorSettings | None,
     friction: FrictionMap | None = None,
     resample: str | None = None,
 ) -> MonitorFile:
@@ -139,7 +139,8 @@ def read_monitor_input(
     path : path-like
     machine, stage, settings, friction, resample
         The estimate's files and settings (as ``cutforce estimate`` takes them); for an
-        estimate file only ``machine`` is used (to read its source trace).
+        estimate file only ``machine`` is used (to read its source trace), and ``stage`` and
+        ``settings`` may be None.
 
     Returns
     -------
@@ -153,6 +154,8 @@ def read_monitor_input(
     path = Path(path)
     if is_estimate_file(path):
         return _from_estimate(path, machine)
+    if stage is None or settings is None:
+        raise ValueError(f"{path}: a trace needs the stage and the estimator settings")
     done = estimate_file(path, machine, stage, settings, friction, resample)
     data = monitor_input(done.trace, done.estimate)
     return MonitorFile(data, done.estimate.delay, done.estimate.sample_period, "trace", True,
