@@ -525,12 +525,18 @@ def test_cli_identify_end_to_end(tmp_path, paper_cfg, paper_sweep):
 
 def test_cli_identify_bad_input_exits_1_with_one_line(tmp_path, paper_sweep):
     sweep = save_trace(paper_sweep.slice(0, 200), tmp_path / "short.csv")
+    # the sweep's first 0.2 s, as a truncated export holds it: the FRF cannot resolve modes
+    head = save_trace(paper_sweep.slice(0, 4000), tmp_path / "head.csv")
     machine = tmp_path / "machine.toml"
     machine.write_text(GOOD_MACHINE)
+    paper_machine = tmp_path / "paper.toml"  # the lead that logged the sweep
+    paper_machine.write_text(GOOD_MACHINE.replace("screw_lead = 0.010", "screw_lead = 0.005"))
     runner = CliRunner()
     for args, message in (
         ([str(sweep), "--machine", str(tmp_path / "none.toml")], "machine file not found"),
         ([str(sweep), "--machine", str(machine)], "at least 256 are needed"),
+        ([str(head), "--machine", str(paper_machine)], "head.csv: 0.2 s of sweep give segments of"
+         " 512 samples (at most a quarter of it) and a resolution of 39.1 Hz, too coarse"),
         ([str(tmp_path / "none.parquet"), "--machine", str(machine)], "none.parquet"),
         ([str(sweep), "--machine", str(machine), "--masses", "3"], "needs --model chain"),
         ([str(sweep), "--machine", str(machine), "--model", "dual", "--masses", "3"],

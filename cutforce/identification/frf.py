@@ -81,6 +81,10 @@ DEFAULT_COHERENCE_THRESHOLD = 0.9
 MAX_FREQUENCY_FRACTION = 0.1
 #: Target frequency resolution of the Welch segments [Hz].
 DEFAULT_RESOLUTION = 1.2
+#: Coarsest resolution [Hz] the default segments may give: the peak of a mode of 15 Hz
+#: half-power width is then flattened by about (2·5/15)² ≈ 44 %; a shorter sweep (a
+#: truncated export) is refused. An explicit ``segment_length`` is taken as given.
+MAX_RESOLUTION = 5.0
 _SMOOTH_BINS = 5
 #: Top of the encoder-skew band, as a fraction of the first antiresonance; with fewer than
 #: SKEW_MIN_BINS bins below it the band reaches SKEW_WIDE_FRACTION of it.
@@ -343,7 +347,9 @@ def estimate_frf(
     Raises
     ------
     ValueError
-        If the trace is too short, not finite, or has no band of sufficient coherence.
+        If the trace is too short (fewer than 256 samples, or with the default segments
+        a resolution coarser than :data:`MAX_RESOLUTION`), not finite, or has no band of
+        sufficient coherence.
     """
     machine.check_sample_period(trace.sample_period, "sweep")
     n = len(trace)
@@ -359,6 +365,16 @@ def estimate_frf(
     table_acc = np.diff(trace.table_position, 2) / dt**2  # backward second difference
     motor_acc = r * np.diff(trace.motor_angle, 2) / dt**2
     nper = _default_segment(n - 2, dt) if segment_length is None else int(segment_length)
+    if segment_length is None and 1.0 / (nper * dt) > MAX_RESOLUTION:
+        need = 4.0 * (1 << math.ceil(math.log2(1.0 / (MAX_RESOLUTION * dt)))) * dt
+        raise ValueError(
+            f"{trace.meta.source or 'sweep'}: {n * dt:.3g} s of sweep give segments of"
+            f" {nper} samples (at most a quarter of it) and a resolution of"
+            f" {1.0 / (nper * dt):.3g} Hz, too coarse for the axis's resonances (half-power"
+            f" widths of 15–20 Hz): a sweep of"
+            f" at least {need:.2g} s is needed ({MAX_RESOLUTION:g} Hz; the default"
+            f" {DEFAULT_RESOLUTION:g} Hz takes about {4.0 / DEFAULT_RESOLUTION:.2g} s)"
+        )
     if not 16 <= nper <= n - 2:
         raise ValueError(f"segment_length must lie in [16, {n - 2}], got {segment_length!r}")
     start, stop, step = _tiling(n - 2, nper)
