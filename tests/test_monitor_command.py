@@ -134,6 +134,14 @@ def test_a_wrong_spindle_speed_warns_naming_both(files):
     warning = " ".join(result.stderr.split())
     assert "spindle speed 7500 min^-1" in warning
     assert "7003 min^-1" in warning
+    # a reference cut into tooth windows of the wrong speed teaches nothing: refused
+    refused, out = monitor(files, files.root / "good1.parquet", speed=7500,
+                           extra=("--reference", files.root / "good2.parquet"))
+    assert refused.exit_code == 1
+    assert "good2.parquet: not a good part to teach at this speed: spindle speed 7500" in (
+        " ".join(refused.stderr.split()))
+    assert "check --spindle-speed" in refused.stderr
+    assert not out.exists()
 
 
 def test_an_estimate_file_is_monitored_like_its_trace(files):

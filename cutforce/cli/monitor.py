@@ -252,6 +252,11 @@ def monitor_command(
                               if e.severity == "alarm" and e.kind != "chatter"]  # fmt: skip
                     if alarms:
                         raise ValueError(_not_good(path, alarms[0]))
+                    speed = result.speed_check
+                    if speed is not None and speed.off:
+                        # its teeth were cut into windows of another speed: nothing to teach
+                        raise ValueError(f"{path}: not a good part to teach at this speed:"
+                                         f" {speed.warning} (check --spindle-speed)")
                 duration = float(read.data.time[-1] - read.data.time[0])
                 done.append(_Done(str(path), role, result, duration, tuple(notes)))
                 kept.append(read)

@@ -69,13 +69,17 @@ class SpindleCheck:
     deviation : float
         ``measured tooth pass / given tooth pass − 1``.
     warning : str or None
-        Set when ``|deviation|`` exceeds the tolerance; names both values.
+        Set when ``|deviation|`` exceeds the tolerance (naming both values), when the force
+        shows no tooth-pass line, or when it contradicts the flute count.
+    off : bool
+        The force's tooth pass is clear and more than the tolerance off the given one.
     """
 
     given: ProcessInfo
     estimate: SpindleEstimate
     deviation: float
     warning: str | None
+    off: bool = False
 
 
 def _longest_valid(force: NDArray, valid: NDArray) -> NDArray:
@@ -224,13 +228,14 @@ def check_spindle_speed(
             est = wide
     dev = est.tooth_pass_frequency / given - 1.0
     warning = None
+    off = False
     if est.strength < MIN_STRENGTH:
         warning = (
             f"no tooth-pass line in the force near the {given:.1f} Hz of spindle speed"
             f" {process.spindle_speed:g} min^-1 and {process.flutes} flutes (harmonic sum"
             f" {est.strength:.1f}x its median): not cutting, or the speed is wrong"
         )
-    elif abs(dev) > tolerance:
+    elif off := abs(dev) > tolerance:
         warning = (
             f"spindle speed {process.spindle_speed:g} min^-1 ({process.flutes} flutes: tooth"
             f" pass {given:.1f} Hz) disagrees by {dev * 100:+.1f} % with the tooth pass"
@@ -238,7 +243,7 @@ def check_spindle_speed(
         )
     else:
         warning = _flute_warning(power, df, process, est.tooth_pass_frequency)
-    return SpindleCheck(process, est, float(dev), warning)
+    return SpindleCheck(process, est, float(dev), warning, bool(off))
 
 
 def _flute_warning(power: NDArray, df: float, process: ProcessInfo, f_tp: float) -> str | None:

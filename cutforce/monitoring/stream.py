@@ -44,7 +44,7 @@ from cutforce.monitoring.envelope import EnvelopeMonitor, PartSummary, TeachIn, 
 from cutforce.monitoring.events import MonitorEvent
 from cutforce.monitoring.overload import OverloadMonitor
 from cutforce.monitoring.path import PathTracker
-from cutforce.monitoring.spindle import check_spindle_speed
+from cutforce.monitoring.spindle import SpindleCheck, check_spindle_speed
 from cutforce.monitoring.teeth import ToothMonitor, ToothRecords
 from cutforce.observers import ForceEstimate, shift_signal
 from cutforce.trace import Trace
@@ -165,6 +165,9 @@ class MonitorResult:
         Input problems that did not stop monitoring (e.g. a spindle speed off the force's).
     process : ProcessInfo
         What the monitors were told.
+    speed_check : SpindleCheck, optional
+        The given spindle speed against the force's tooth pass (:func:`monitor_estimate`
+        with ``check_speed``; None where it was not checked or could not be).
     """
 
     events: tuple[MonitorEvent, ...]
@@ -172,6 +175,7 @@ class MonitorResult:
     part: PartSummary
     warnings: tuple[str, ...]
     process: ProcessInfo
+    speed_check: SpindleCheck | None = None
 
     def of_kind(self, kind: str) -> tuple[MonitorEvent, ...]:
         """Events of one kind."""
@@ -392,6 +396,7 @@ def monitor_estimate(
             raise ValueError("at least two samples are needed to know the sample period")
         sample_period = float(np.median(np.diff(data.time)))
     warnings = []
+    check = None
     if check_speed:
         try:
             check = check_spindle_speed(data.force, data.valid, sample_period, process)
@@ -416,4 +421,4 @@ def monitor_estimate(
             " were designed on the kalman estimate)"
         )
     return MonitorResult(result.events, result.teeth, result.part,
-                         tuple(warnings) + result.warnings, process)  # fmt: skip
+                         tuple(warnings) + result.warnings, process, check)  # fmt: skip
