@@ -251,6 +251,30 @@ def chatter_kernel(
     return n_hops, n_snaps
 
 
+@numba.njit(cache=True, error_model="numpy")
+def hop_path_bins(
+    time: NDArray, path: NDArray, rows: NDArray, path_bin: float, profile: NDArray,
+    taught: NDArray, ratio: float, bins: NDArray, taught_out: NDArray,
+) -> None:  # fmt: skip
+    """Path bin of each hop's last sample; the part's profile; the hops the teach-in holds.
+
+    ``profile`` (sized for the chunk's last bin) keeps the largest valid hop energy per
+    bin; ``taught_out[h]`` is set where hop ``h``'s energy is at most ``ratio`` times the
+    taught energy of its bin (``taught`` empty: a first part).
+    """
+    j = 0
+    for h in range(rows.shape[0]):
+        t1 = rows[h, H_T1]
+        while j + 1 < time.shape[0] and time[j + 1] <= t1:
+            j += 1
+        b = math.floor(path[j] / path_bin)
+        bins[h] = b
+        e = rows[h, H_ENERGY]
+        if rows[h, H_BAD] == 0.0 and e > profile[b]:  # NaN never exceeds
+            profile[b] = e
+        taught_out[h] = b < taught.shape[0] and e <= ratio * taught[b]
+
+
 @functools.lru_cache(maxsize=16)
 def _band_pass(low: float, high: float, fs: float) -> NDArray:
     """2nd-order Butterworth band-pass as SOS (cached, read-only)."""
@@ -335,7 +359,7 @@ class ChatterMonitor:
         self._ring_len = int(2.0 * lag) + 4
         self._sos = _band_pass(lo, hi, 1.0 / sample_period)
         assert self._sos.shape == (2, 6)  # the kernel holds two biquads in locals
-        self._taught = None if taught is None else np.asarray(taught, dtype=np.float64)
+        self._taught = np.zeros(0) if taught is None else np.asarray(taught, dtype=np.float64)
         self.reset()
 
     def reset(self) -> None:
@@ -352,11 +376,12 @@ class ChatterMonitor:
         self._hops = 0
         self._last_pass = -2
         self._run_energy = 0.0
-        self._profile = np.zeros(0)
+        self._profile = np.zeros(0)  # grown by doubling; the first _bins bins are used
+        self._bins = 0
 
     def profile(self) -> NDArray:
         """Largest hop energy [N²] of the double comb per path bin so far (0: no valid hop)."""
-        return self._profile.copy()
+        return self._profile[: self._bins].copy()
 
     def process(
         self, time: NDArray, force: NDArray, valid: NDArray, path: NDArray | None = None
@@ -391,21 +416,18 @@ class ChatterMonitor:
         quiet = np.flatnonzero((rows[:, H_CAND] == 0) & (rows[:, H_BAD] == 0)
                                & np.isfinite(rows[:, H_OPR]))  # fmt: skip
         candidates = np.flatnonzero(rows[:, H_CAND] > 0)
-        bins = self._path_bins(time, rows, path)
-        taught_out = np.zeros(n_hops, dtype=bool)  # at or below the taught ring
-        if bins is not None:
-            good = (rows[:, H_BAD] == 0) & np.isfinite(rows[:, H_ENERGY])
-            if bins.size:
-                need = int(bins.max()) + 1
-                if need > self._profile.size:
-                    self._profile = np.concatenate([self._profile,
-                                                    np.zeros(need - self._profile.size)])
-                np.maximum.at(self._profile, bins[good], rows[good, H_ENERGY])
-            if self._taught is not None:
-                limit = np.zeros(n_hops)
-                inside = bins < self._taught.size
-                limit[inside] = self._taught[bins[inside]]
-                taught_out = rows[:, H_ENERGY] <= cfg.chatter_ratio * limit
+        bins = None
+        taught_out = np.zeros(n_hops, dtype=np.bool_)  # at or below the taught ring
+        if path is not None and n_hops:
+            bins = np.empty(n_hops, dtype=np.int64)
+            need = math.floor(path[-1] / cfg.path_bin) + 1  # the path only grows
+            if need > self._profile.size:
+                grown = np.zeros(max(need, 2 * self._profile.size))
+                grown[: self._profile.size] = self._profile
+                self._profile = grown
+            hop_path_bins(time, path, rows, cfg.path_bin, self._profile, self._taught,
+                          cfg.chatter_ratio, bins, taught_out)  # fmt: skip
+            self._bins = max(self._bins, int(bins[-1]) + 1)
         # only candidate hops need a look; any other hop ends a run (hop numbers are global,
         # so that runs carry over chunk boundaries exactly)
         for k_snap, h in enumerate(candidates.tolist()):
@@ -466,10 +488,3 @@ class ChatterMonitor:
         self._hops += n_hops
         return out
 
-    def _path_bins(self, time: NDArray, rows: NDArray, path: NDArray | None) -> NDArray | None:
-        """Path bin of each hop's last sample (None without a path)."""
-        if path is None:
-            return None
-        idx = np.searchsorted(time, rows[:, H_T1], side="right") - 1
-        s = path[np.clip(idx, 0, max(path.size - 1, 0))] if path.size else np.zeros(0)
-        return np.floor(s / self.config.path_bin).astype(np.int64)
