@@ -267,7 +267,9 @@ def hop_path_bins(
         t1 = rows[h, H_T1]
         while j + 1 < time.shape[0] and time[j + 1] <= t1:
             j += 1
-        b = math.floor(path[j] / path_bin)
+        # the path only grows (PathTracker), so the caller sized the profile by its last
+        # sample; clamped all the same, a path from elsewhere must not write outside it
+        b = min(max(math.floor(path[j] / path_bin), 0), profile.shape[0] - 1)
         bins[h] = b
         e = rows[h, H_ENERGY]
         if rows[h, H_BAD] == 0.0 and e > profile[b]:  # NaN never exceeds
@@ -420,7 +422,7 @@ class ChatterMonitor:
         taught_out = np.zeros(n_hops, dtype=np.bool_)  # at or below the taught ring
         if path is not None and n_hops:
             bins = np.empty(n_hops, dtype=np.int64)
-            need = math.floor(path[-1] / cfg.path_bin) + 1  # the path only grows
+            need = max(math.floor(path[-1] / cfg.path_bin) + 1, 1)  # the path only grows
             if need > self._profile.size:
                 grown = np.zeros(max(need, 2 * self._profile.size))
                 grown[: self._profile.size] = self._profile
