@@ -126,7 +126,7 @@ def find_tooth_pass(
         If fewer than 0.1 s of valid samples exist.
     """
     power, df = _periodogram(force, valid, sample_period)
-    return _find(power, df, sample_period, flutes, near, band)
+    return _find(power, df, sample_period, flutes, near=near, band=band)
 
 
 def _periodogram(force: NDArray, valid: NDArray, sample_period: float) -> tuple[NDArray, float]:
@@ -144,8 +144,8 @@ def _periodogram(force: NDArray, valid: NDArray, sample_period: float) -> tuple[
 
 
 def _find(
-    power: NDArray, df: float, sample_period: float, flutes: int | None,
-    near: float | None, band: tuple[float, float],
+    power: NDArray, df: float, sample_period: float, flutes: int | None, *,
+    near: float | None = None, band: tuple[float, float] = (5.0, 1000.0),
 ) -> SpindleEstimate:  # fmt: skip
     """:func:`find_tooth_pass` on a periodogram."""
     lo, hi = (0.85 * near, 1.15 * near) if near else band
@@ -220,22 +220,21 @@ def check_spindle_speed(
     power, df = _periodogram(force, valid, sample_period)
     # near the given tooth pass first (±15 %): a broken flute or runout put lines at the
     # spindle frequency too, which must not be taken for the tooth pass
-    est = _find(power, df, sample_period, process.flutes, given, (0.0, 0.0))
+    est = _find(power, df, sample_period, process.flutes, near=given)
     if est.strength < MIN_STRENGTH:
-        wide = _find(power, df, sample_period, process.flutes, None,
-                     (0.25 * given, 4.0 * given))  # fmt: skip
+        wide = _find(power, df, sample_period, process.flutes,
+                     band=(0.25 * given, 4.0 * given))  # fmt: skip
         if wide.strength >= MIN_STRENGTH:
             est = wide
     dev = est.tooth_pass_frequency / given - 1.0
-    warning = None
-    off = False
+    off = est.strength >= MIN_STRENGTH and abs(dev) > tolerance
     if est.strength < MIN_STRENGTH:
         warning = (
             f"no tooth-pass line in the force near the {given:.1f} Hz of spindle speed"
             f" {process.spindle_speed:g} min^-1 and {process.flutes} flutes (harmonic sum"
             f" {est.strength:.1f}x its median): not cutting, or the speed is wrong"
         )
-    elif off := abs(dev) > tolerance:
+    elif off:
         warning = (
             f"spindle speed {process.spindle_speed:g} min^-1 ({process.flutes} flutes: tooth"
             f" pass {given:.1f} Hz) disagrees by {dev * 100:+.1f} % with the tooth pass"
@@ -243,7 +242,7 @@ def check_spindle_speed(
         )
     else:
         warning = _flute_warning(power, df, process, est.tooth_pass_frequency)
-    return SpindleCheck(process, est, float(dev), warning, bool(off))
+    return SpindleCheck(process, est, float(dev), warning, off)
 
 
 def _flute_warning(power: NDArray, df: float, process: ProcessInfo, f_tp: float) -> str | None:
@@ -258,12 +257,12 @@ def _flute_warning(power: NDArray, df: float, process: ProcessInfo, f_tp: float)
     """
     z = process.flutes
     f_sp = f_tp / z
-    if 2 * z * f_sp * 1.01 >= df * (power.size - 1):
+    if z == 1 or 2 * z * f_sp * 1.01 >= df * (power.size - 1):  # one flute: every line fits
         return None
     lines = [float(power[_line(power, df, k * f_sp)]) for k in range(1, 2 * z + 1)]
     tooth = lines[z - 1]
     k = int(np.argmax([p if (j + 1) % z else -1.0 for j, p in enumerate(lines)])) + 1
-    if z == 1 or not lines[k - 1] > FLUTE_DOMINANCE * tooth:
+    if not lines[k - 1] > FLUTE_DOMINANCE * tooth:
         return None
     return (f"the force's strongest line is at {k * f_sp:.1f} Hz, {k}x the spindle frequency"
             f" of {process.spindle_speed:g} min^-1 ({lines[k - 1] / tooth:.1f}x the power at"
