@@ -203,12 +203,13 @@ def monitor_command(
             if path is not None and not path.absolute().parent.is_dir():
                 raise FileNotFoundError(f"{path}: directory {str(path.parent)!r} does not exist")
         # estimate files were estimated already: the stage and the friction map are for traces
-        files = None
+        stage = settings = fmap = None
         if all(is_estimate_file(p) for p, _ in inputs):
             machine = load_machine(machine_path)
         else:
             files = load_estimator(machine_path, stage_path, friction_path, method, err)
-            machine = files.machine
+            machine, stage, settings, fmap = (files.machine, files.stage, files.settings,
+                                              files.friction)  # fmt: skip
         process = ProcessInfo(spindle_speed, flutes, force_limit)
         done: list[_Done] = []
         kept = []  # (input, MonitorFile) for the report
@@ -229,11 +230,7 @@ def monitor_command(
                 if role == "part" and references and reference is None:
                     reference = _teach(done, references, taught_notes)
                     wear = WearTrend(reference, DEFAULT_CONFIG)
-                read = read_monitor_input(
-                    path, machine, files.stage if files else None,
-                    files.settings if files else None, files.friction if files else None,
-                    resample,
-                )  # fmt: skip
+                read = read_monitor_input(path, machine, stage, settings, fmap, resample)
                 notes = list(read.warnings)
                 if not read.has_path and role == "reference":
                     raise ValueError(f"{path}: a reference needs the table position (an"
