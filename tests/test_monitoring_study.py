@@ -118,3 +118,32 @@ def test_the_study_command_quick_prints_the_report() -> None:
     assert "Monitoring study: preset paper2016, estimator kalman" in result.stdout
     assert "| 12000 |" in result.stdout
     assert "Teach-in checks:" in result.stdout
+
+
+def test_a_chatter_alarm_before_the_onset_is_no_detection() -> None:
+    # family-0-4's axis rings at its own 190-245 Hz mode at the entry of the chatter slot,
+    # 0.2-0.4 s before the truth's onset: that alarm must not be scored as finding the chatter
+    from cutforce.monitoring import MonitorEvent
+    from cutforce.studies.monitoring import MonitoringStudyResult, PartRecord
+
+    def alarm(at: float, frequency: float) -> MonitorEvent:
+        return MonitorEvent(time=at - 0.02, kind="chatter", severity="alarm", value=10.0,
+                            threshold=4.0, detail="", detected_at=at,
+                            data={"frequency": frequency})  # fmt: skip
+
+    def part(events: tuple[MonitorEvent, ...]) -> PartRecord:
+        return PartRecord(program="chatter", label="chatter", spindle_speed=3961.0, flutes=4,
+                          teach=False, monitored_with_reference=False, cutting_time=0.5,
+                          truth_events=(), chatter={"onset": 0.35, "frequency": 1273.0,
+                                                        "stability_limit": 1.8e-3},
+                          events=events, warnings=(), feed_per_tooth=5e-5)  # fmt: skip
+
+    ring_only = part((alarm(0.17, 218.0),))
+    ring_then_chatter = part((alarm(0.17, 218.0), alarm(0.40, 1270.0)))
+    (row,) = chatter_table(MonitoringStudyResult((ring_only, ring_then_chatter), "x",
+                                                 "kalman", (3961.0,)))  # fmt: skip
+    assert row["truth_chattered"] == 2
+    assert row["detected"] == 1
+    assert row["alarms_before_onset"] == 2
+    assert abs(row["max_latency"] - 0.05) < 1e-12
+    assert row["max_frequency_error"] < 0.003

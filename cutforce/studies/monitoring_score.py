@@ -166,6 +166,9 @@ def chatter_table(result: MonitoringStudyResult) -> list[dict[str, Any]]:
     tool's vibration, dominated by the member of the chatter family ``f_c + k·f_tp`` nearest
     the mode). The force carries the whole family and its strongest member need not be that
     one: ``max_family_error`` is the error to the nearest member, for the explanation only.
+    A chatter alarm detected before the true onset is no detection of it (the axis ringing
+    at an entry, say): those are counted as ``alarms_before_onset``, and the detection is
+    the first alarm from the onset on.
     """
     rows = []
     for speed in result.speeds:
@@ -173,13 +176,16 @@ def chatter_table(result: MonitoringStudyResult) -> list[dict[str, Any]]:
         quiet = [r for r in result.of("stable") if r.spindle_speed == speed]
         if not loud and not quiet:
             continue
-        lat, err, family = [], [], []
+        lat, err, family, early = [], [], [], 0
         chattered = [r for r in loud if (r.chatter or {}).get("onset") is not None]
         for r in chattered:
-            hits = [e for e in r.events if e.kind == "chatter"]
+            onset = r.chatter["onset"]
+            alarms = [e for e in r.events if e.kind == "chatter"]
+            hits = [e for e in alarms if e.detected_at >= onset]
+            early += len(alarms) - len(hits)
             if hits:
                 first = min(hits, key=lambda e: e.detected_at)
-                lat.append(first.detected_at - r.chatter["onset"])
+                lat.append(first.detected_at - onset)
                 f, f_c = first.data["frequency"], r.chatter["frequency"]
                 err.append(abs(f / f_c - 1.0))
                 f_tp = r.flutes * r.spindle_speed / 60.0
@@ -192,6 +198,7 @@ def chatter_table(result: MonitoringStudyResult) -> list[dict[str, Any]]:
             "median_latency": float(np.median(lat)) if lat else math.nan,
             "max_frequency_error": max(err, default=math.nan),
             "max_family_error": max(family, default=math.nan), "limit_depth": limit,
+            "alarms_before_onset": early,
             "stable_parts": len(quiet),
             "stable_by_truth": sum((r.chatter or {}).get("onset") is None for r in quiet),
             "stable_chatter_alarms": sum(e.kind == "chatter" for r in quiet for e in r.events),
@@ -289,12 +296,12 @@ def format_report(result: MonitoringStudyResult) -> str:
                   f" {result.settings.get('stable_ratio', '')}x):"]  # fmt: skip
     lines += _table(
         ["speed", "limit [mm]", "chattered", "detected", "max latency [ms]",
-         "max frequency error [%]", "modulo tooth pass [%]", "stable (truth)",
-         "alarms on stable"],
+         "max frequency error [%]", "modulo tooth pass [%]", "alarms before onset",
+         "stable (truth)", "alarms on stable"],
         [[f"{r['spindle_speed']:.0f}", _f(r["limit_depth"] * 1e3, ".2f"),
           f"{r['truth_chattered']}/{r['chatter_parts']}", str(r["detected"]),
           _f(r["max_latency"] * 1e3, ".0f"), _f(r["max_frequency_error"] * 100, ".2f"),
-          _f(r["max_family_error"] * 100, ".2f"),
+          _f(r["max_family_error"] * 100, ".2f"), str(r["alarms_before_onset"]),
           f"{r['stable_by_truth']}/{r['stable_parts']}", str(r["stable_chatter_alarms"])]
          for r in chatter_table(result)],
     )  # fmt: skip
