@@ -199,6 +199,9 @@ def kalman_doubts(stage_file: StageFile) -> list[str]:
         if code in KALMAN_DOUBTS:
             if code == "undetermined-lag":
                 out.append(f"the identification warned {line}; consider --method medob")
+            elif code == "workpiece-site":
+                out.append(f"the identification warned {line}; MEDOB (--method medob) needs"
+                           " no chain")
             else:
                 out.append(f"the identification warned {line}; the Kalman observer needs"
                            " that chain, MEDOB (--method medob) does not")

@@ -36,6 +36,7 @@ from cutforce.identification.stage_file import StageFile, read_stage_file, save_
 from cutforce.identification.uncertainty import LUMPED
 from cutforce.identification.verdict import KALMAN_GUESS, Verdict, verdict
 from cutforce.machine import Machine, load_machine
+from cutforce.models.chain import WORKPIECE_SITES
 from cutforce.observers import make_observer
 from cutforce.trace import Trace
 
@@ -317,6 +318,12 @@ def _print_verdict(console: Console, result: Verdict) -> None:
               " equivalent models, the one whose MEDOB output on the force-free sweep is"
               " smallest from 0.7 × the lowest to 1.5 × the highest, within 400–1000 Hz;"
               " written to [calibration], which --method medob then uses).")
+@click.option("--workpiece", type=click.Choice(WORKPIECE_SITES),
+              help="Where the workpiece is clamped, for the Kalman observer's chain: on the"
+              " element the linear encoder reads (table), or on a structure beyond it that the"
+              " sweep showed as the chain's outermost mass (outermost: a table top, fixture or"
+              " pallet). Neither a sweep nor a cut can tell; unstated, the load goes on the"
+              " table and the verdict warns where the chain has masses beyond it.")
 @click.option("--coherence", "coherence_threshold", type=click.FloatRange(0.0, 1.0,
               min_open=True, max_open=True), default=DEFAULT_COHERENCE_THRESHOLD,
               show_default=True, help="Minimum coherence of the usable band.")
@@ -330,6 +337,7 @@ def identify(
     n_masses: int | None,
     coherence_threshold: float,
     tooth_pass: list[float] | None,
+    workpiece: str | None,
     resample: str | None,
 ) -> None:
     """Identify the stage from a swept-sine SWEEP trace.
@@ -354,7 +362,7 @@ def identify(
             ident = identify_stage(trace, machine, coherence_threshold=coherence_threshold)
             result = ident.fit
             judged = verdict(ident, None if tooth_pass is None
-                             else (min(tooth_pass), max(tooth_pass)))
+                             else (min(tooth_pass), max(tooth_pass)), workpiece)
             cal = None
             if tooth_pass is not None:
                 try:
@@ -365,6 +373,7 @@ def identify(
                 ident, output, verdict=judged, calibration=cal,
                 source=f"identified from {sweep.name} ({ident.fit.spec.label()}, chosen by"
                 " validation)", sweep=str(sweep), machine=str(machine_path),
+                **({} if workpiece is None else {"workpiece": workpiece}),
             )
             for table in summary_tables(result, f"{sweep} → {path}")[:2]:
                 console.print(table)  # the residual per band is the verdict's
@@ -383,6 +392,7 @@ def identify(
             path = save_stage(
                 result, output, source=f"identified from {sweep.name} ({model} model)",
                 sweep=str(sweep), machine=str(machine_path),
+                **({} if workpiece is None else {"workpiece": workpiece}),
             )
             for table in summary_tables(result, f"{sweep} → {path}"):
                 console.print(table)

@@ -73,7 +73,7 @@ if TYPE_CHECKING:
 from cutforce.io.atomic import atomic_write_text
 from cutforce.io.toml_text import toml_value
 from cutforce.machine import CATALOG_TOLERANCE, Machine
-from cutforce.models.chain import Element, MultiMassChain, Spring
+from cutforce.models.chain import WORKPIECE_SITES, Element, MultiMassChain, Spring
 from cutforce.stage import StageParameters
 
 __all__ = [
@@ -226,7 +226,11 @@ class StageFile:
         return self.stage.replace(chain=self.chain())
 
     def chain(self) -> MultiMassChain | None:
-        """Return the identified mechanics as a chain (with spring dampers), if recorded."""
+        """Return the identified mechanics as a chain (with spring dampers), if recorded.
+
+        The load force acts where ``[identification] workpiece`` says (``cutforce identify
+        --workpiece``): on the table element (the default) or the chain's outermost one.
+        """
         ident = self.identification
         par = ident.get("parameters", {})
         model = ident.get("model")
@@ -247,10 +251,11 @@ class StageFile:
         for i, m in enumerate(masses[1:], start=1):
             damping = par.get("table_damping", 0.0) if i == table_index else 0.0
             elements.append(Element("translational", m, damping, f"mass {i}"))
-        return MultiMassChain(
+        chain = MultiMassChain(
             tuple(elements), tuple(Spring(k, c) for k, c in springs), self.stage.screw_lead,
             table_index=table_index,
         )
+        return chain.with_workpiece(ident.get("workpiece", "table"))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -449,6 +454,10 @@ def read_stage_file(
         raise ValueError(
             f"{path}: version: this cutforce reads version {VERSION}, got {doc.version}"
         )
+    workpiece = doc.identification.get("workpiece", "table")
+    if workpiece not in WORKPIECE_SITES:
+        raise ValueError(f"{path}: identification.workpiece: expected one of"
+                         f" {', '.join(WORKPIECE_SITES)}, got {workpiece!r}")
     catalog = doc.catalog.model_dump()
     if machine is not None:
         check_catalog(catalog, machine, str(path))

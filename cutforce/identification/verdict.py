@@ -38,7 +38,13 @@ reports
       every mode its two inertias do not hold;
   ``unmeasured-skew``
       too few bins below the first antiresonance to measure the encoder skew
-      (:func:`~.frf.encoder_skew`): the fits chose both dead times freely.
+      (:func:`~.frf.encoder_skew`): the fits chose both dead times freely;
+  ``workpiece-site``
+      the chain holds masses beyond the element the linear encoder reads (a table top, a
+      fixture) and the user did not say where the workpiece is clamped
+      (``cutforce identify --workpiece``): neither the sweep nor a cut can tell, and the
+      Kalman observer, which puts the load on one element, takes the table
+      (:meth:`~cutforce.models.MultiMassChain.with_workpiece`).
 
 The report also states the measured skew, what the free fit made of it, and whether the
 fits hold it (:func:`~.select.select_model`).
@@ -73,8 +79,9 @@ __all__ = [
 #: outputs say (the robustness study's Kalman cases fall back to MEDOB there).
 KALMAN_GUESS = ("undetermined-split", "undetermined-lag")
 #: ... and those the commands repeat when ``--method kalman`` is chosen: also a chain that
-#: leaves modes of the band to higher-mode factors.
-KALMAN_DOUBTS = (*KALMAN_GUESS, "chain-misses-modes")
+#: leaves modes of the band to higher-mode factors, or masses beyond the table with the
+#: workpiece's place unstated.
+KALMAN_DOUBTS = (*KALMAN_GUESS, "chain-misses-modes", "workpiece-site")
 
 #: Relative distance within which a fitted resonance explains a measured one.
 MODE_MATCH = 0.05
@@ -191,8 +198,9 @@ def _coherence(ident: Identification) -> list[VerdictWarning]:
 
 
 def verdict(
-    ident: Identification, tooth_pass_range: tuple[float, float] | None = None
-) -> Verdict:
+    ident: Identification, tooth_pass_range: tuple[float, float] | None = None,
+    workpiece: str | None = None,
+) -> Verdict:  # fmt: skip
     """Judge an identification (module docstring).
 
     Parameters
@@ -202,6 +210,8 @@ def verdict(
     tooth_pass_range : (float, float), optional
         Expected tooth-pass frequencies [Hz] (spindle speed × flutes / 60 over the speeds
         the machine will cut at).
+    workpiece : {"table", "outermost"}, optional
+        Where the user said the workpiece is clamped; None: unstated.
 
     Returns
     -------
@@ -215,6 +225,14 @@ def verdict(
             "chain-misses-modes",
             f"{spec.n_extra} mode(s) of the band are higher-mode factors, not masses: the chain"
             " the Kalman observer uses lacks them (use MEDOB's quality where it matters)"))
+    beyond = ident.fit.n_masses - 1 - ident.fit.table_index if ident.fit.model == "chain" else 0
+    if beyond > 0 and workpiece is None:
+        warnings.append(VerdictWarning(
+            "workpiece-site",
+            f"the chain holds {beyond} mass(es) beyond the linear encoder's element; neither the"
+            " sweep nor a cut tells whether the cutting force acts there: the Kalman observer"
+            " puts it on the table element (cutforce identify --workpiece outermost if the"
+            " workpiece is clamped on the structure beyond it, --workpiece table to confirm)"))
     warnings += _coherence(ident)
     skew = ident.frf.skew
     if skew is None:

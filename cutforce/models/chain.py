@@ -14,6 +14,7 @@ State ordering is ``[q_0 .. q_{N-1}, q̇_0 .. q̇_{N-1}]``; inputs ``[T_m, F_l]`
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -23,6 +24,8 @@ import scipy.linalg
 from cutforce.models.statespace import StateSpace
 
 ElementKind = Literal["rotary", "translational"]
+#: Where the workpiece is clamped (:meth:`MultiMassChain.with_workpiece`).
+WORKPIECE_SITES = ("table", "outermost")
 
 
 @dataclass(frozen=True)
@@ -121,6 +124,35 @@ class MultiMassChain:
     def n_elements(self) -> int:
         """Number of inertias N."""
         return len(self.elements)
+
+    @property
+    def beyond_table(self) -> int:
+        """Number of elements beyond the one the linear encoder reads (table, fixture, ...)."""
+        return self.n_elements - 1 - self.table_index
+
+    def with_workpiece(self, workpiece: str) -> MultiMassChain:
+        """Return the chain with the load force on the element the workpiece is clamped to.
+
+        A motor-driven sweep cannot tell where a force beyond the table acts, nor can a cut:
+        such a force reaches motor and table only through the spring that joins the outer
+        structure to the table, so it moves both encoders in the same proportion wherever it
+        acts (docs/calibration.md, step 4b). Where the workpiece sits is the user's
+        knowledge.
+
+        Parameters
+        ----------
+        workpiece : {"table", "outermost"}
+            The element the linear encoder reads, or the last one of the chain (a table
+            top, fixture or pallet the encoder does not read).
+
+        Returns
+        -------
+        MultiMassChain
+        """
+        if workpiece not in WORKPIECE_SITES:
+            raise ValueError(f"workpiece must be one of {WORKPIECE_SITES}, got {workpiece!r}")
+        load = self.table_index if workpiece == "table" else self.n_elements - 1
+        return dataclasses.replace(self, load_index=load)
 
     def transmission(self) -> np.ndarray:
         """Per-element factor to table-equivalent displacement: R (rotary) or 1 [m/coord]."""
