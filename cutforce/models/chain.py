@@ -125,11 +125,6 @@ class MultiMassChain:
         """Number of inertias N."""
         return len(self.elements)
 
-    @property
-    def beyond_table(self) -> int:
-        """Number of elements beyond the one the linear encoder reads (table, fixture, ...)."""
-        return self.n_elements - 1 - self.table_index
-
     def with_workpiece(self, workpiece: str) -> MultiMassChain:
         """Return the chain with the load force on the element the workpiece is clamped to.
 
