@@ -39,7 +39,12 @@ def test_the_verdict_asks_where_the_workpiece_is(member) -> None:
     assert ident.fit.model == "chain"
     assert ident.fit.n_masses - 1 - ident.fit.table_index == 1  # one mass beyond the table
     assert config.plant.chain().load_index == 2  # the truth: the cut is on the top
-    assert "workpiece-site" in verdict(ident).codes()
+    warned = {w.code: w.message for w in verdict(ident).warnings}
+    # the outer mass is named, for the user to compare with the fixture and workpiece
+    named = re.search(r"outermost ([0-9.]+) kg", warned["workpiece-site"])
+    assert named is not None
+    top = config.plant.chain().elements[-1].inertia  # the truth: 13.4 kg
+    assert float(named.group(1)) == pytest.approx(top, rel=0.1)
     for stated in ("table", "outermost"):
         assert "workpiece-site" not in verdict(ident, workpiece=stated).codes()
 

@@ -226,13 +226,18 @@ def verdict(
             f"{spec.n_extra} mode(s) of the band are higher-mode factors, not masses: the chain"
             " the Kalman observer uses lacks them (use MEDOB's quality where it matters)"))
     beyond = ident.fit.n_masses - 1 - ident.fit.table_index if ident.fit.model == "chain" else 0
-    if beyond > 0 and workpiece is None:
+    if beyond > 0 and workpiece is None and spec is not None:
+        outer = ident.fit.to_chain()
+        mass, spring = outer.elements[-1].inertia, outer.equivalent_stiffnesses()[-1]
+        ring = math.sqrt(spring / mass) / math.tau
         warnings.append(VerdictWarning(
             "workpiece-site",
-            f"the chain holds {beyond} mass(es) beyond the linear encoder's element; neither the"
-            " sweep nor a cut tells whether the cutting force acts there: the Kalman observer"
-            " puts it on the table element (cutforce identify --workpiece outermost if the"
-            " workpiece is clamped on the structure beyond it, --workpiece table to confirm)"))
+            f"the chain holds {beyond} mass(es) beyond the linear encoder's element, the"
+            f" outermost {mass:.3g} kg on {spring:.3g} N/m ({ring:.0f} Hz on a"
+            " fixed table); neither the sweep nor a cut tells whether the cutting force"
+            " acts there: the Kalman observer puts it on the table element (cutforce identify"
+            " --workpiece outermost if the workpiece is clamped on that structure, --workpiece"
+            " table to confirm)"))
     warnings += _coherence(ident)
     skew = ident.frf.skew
     if skew is None:
