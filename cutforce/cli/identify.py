@@ -355,6 +355,7 @@ def identify(
             raise ValueError(f"--masses {n_masses} needs --model chain (auto chooses the"
                              " number of masses by validation)")
         machine = load_machine(machine_path)
+        stated = {} if workpiece is None else {"workpiece": workpiece}  # for [identification]
         # a sweep needs no reference force: a mapped dynamometer column may be absent
         trace = read_trace(sweep, machine, reference=False, resample=resample)
         console = Console()
@@ -373,7 +374,7 @@ def identify(
                 ident, output, verdict=judged, calibration=cal,
                 source=f"identified from {sweep.name} ({ident.fit.spec.label()}, chosen by"
                 " validation)", sweep=str(sweep), machine=str(machine_path),
-                **({} if workpiece is None else {"workpiece": workpiece}),
+                **stated,
             )
             for table in summary_tables(result, f"{sweep} → {path}")[:2]:
                 console.print(table)  # the residual per band is the verdict's
@@ -392,7 +393,7 @@ def identify(
             path = save_stage(
                 result, output, source=f"identified from {sweep.name} ({model} model)",
                 sweep=str(sweep), machine=str(machine_path),
-                **({} if workpiece is None else {"workpiece": workpiece}),
+                **stated,
             )
             for table in summary_tables(result, f"{sweep} → {path}"):
                 console.print(table)
