@@ -252,6 +252,16 @@ def chatter_kernel(
 
 
 @numba.njit(cache=True, error_model="numpy")
+def held_by_teach_in(energy: float, path_bin: int, taught: NDArray, ratio: float) -> bool:
+    """Whether a hop's energy is at most ``ratio`` times the taught energy of its path bin.
+
+    ``taught`` per path bin (:meth:`~cutforce.monitoring.envelope.TeachIn.chatter_limit`);
+    a bin outside it (or an empty one: a first part) holds nothing.
+    """
+    return 0 <= path_bin < taught.shape[0] and energy <= ratio * taught[path_bin]
+
+
+@numba.njit(cache=True, error_model="numpy")
 def hop_path_bins(
     time: NDArray, path: NDArray, rows: NDArray, path_bin: float, profile: NDArray,
     taught: NDArray, ratio: float, bins: NDArray, taught_out: NDArray,
@@ -274,7 +284,7 @@ def hop_path_bins(
         e = rows[h, H_ENERGY]
         if rows[h, H_BAD] == 0.0 and e > profile[b]:  # NaN never exceeds
             profile[b] = e
-        taught_out[h] = b < taught.shape[0] and e <= ratio * taught[b]
+        taught_out[h] = held_by_teach_in(e, b, taught, ratio)
 
 
 @functools.lru_cache(maxsize=16)

@@ -48,6 +48,7 @@ from numpy.typing import NDArray
 
 from cutforce.io.atomic import atomic_write_text
 from cutforce.monitoring._layout import FLAG_STEADY
+from cutforce.monitoring.chatter import held_by_teach_in
 from cutforce.monitoring.config import MonitorConfig, ProcessInfo
 from cutforce.monitoring.events import MonitorEvent
 from cutforce.monitoring.path import PathProfile
@@ -219,9 +220,10 @@ class TeachIn:
         """
         limit = self.chatter_limit()
         b = event.data.get("path_bin")
-        if limit is None or b is None or not 0 <= b < limit.size:
+        if limit is None or b is None:
             return False
-        return bool(event.data["energy"] <= self.config.chatter_ratio * limit[b])
+        return bool(held_by_teach_in(float(event.data["energy"]), int(b), limit,
+                                     self.config.chatter_ratio))  # fmt: skip
 
     def band(self) -> tuple[NDArray, NDArray]:
         """Lower and upper limit of the level per bin [N].
