@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cutforce.estimation.calibration import calibrate_observer, force_free_error
+from cutforce.estimation.calibration import calibrate_observer, force_free_error, skew_agrees
 from cutforce.identification import estimate_frf, fit_frf, read_stage_file
 from cutforce.identification.select import (
     LUMPED,
@@ -168,6 +168,29 @@ def test_calibration_chooses_among_the_equivalent_models(identified) -> None:
     assert set(cal.errors) <= set(ident.equivalent)
     assert cal.errors[cal.chosen] == min(cal.errors.values())
     assert cal.identified_error == cal.errors[ident.chosen]
+
+
+@pytest.mark.parametrize(("sigmas", "kept"), [(2.0, True), (4.0, False)])
+def test_calibration_leaves_out_a_candidate_the_measured_skew_contradicts(
+    identified, sigmas: float, kept: bool
+) -> None:
+    # family-0-20's calibration once took a candidate 11 σ off the measured skew (docs)
+    sweep, ident = identified
+    skew = ident.frf.skew
+    assert skew is not None
+    assert skew_agrees(ident, ident.chosen)
+    others = [i for i in ident.equivalent if i != ident.chosen]
+    assert others, "the fixture needs an equivalent candidate besides the chosen one"
+    i = others[0]
+    assert skew_agrees(ident, i)
+    lumped = dict(ident.candidates[i].lumped)
+    lumped["table_dead_time"] = lumped["motor_dead_time"] + skew.value + sigmas * skew.sigma
+    candidates = list(ident.candidates)
+    candidates[i] = dataclasses.replace(candidates[i], lumped=lumped)
+    doctored = dataclasses.replace(ident, candidates=tuple(candidates))
+    assert skew_agrees(doctored, i) is kept
+    assert (i in calibrate_observer(sweep, doctored, (100.0, 900.0)).errors) is kept
+    assert skew_agrees(dataclasses.replace(ident, frf=dataclasses.replace(ident.frf, skew=None)), i)
 
 
 def test_verdict_flags_what_the_identification_cannot_vouch_for(identified) -> None:

@@ -43,7 +43,7 @@ import numpy as np
 import scipy.optimize
 import scipy.signal
 
-from cutforce.identification.select import Identification
+from cutforce.identification.select import SKEW_TOLERANCE, Identification
 from cutforce.observers.base import ForceObserver
 from cutforce.observers.lag import current_response_model
 from cutforce.stage import StageParameters
@@ -58,6 +58,7 @@ __all__ = [
     "current_model_response",
     "force_free_error",
     "force_free_output",
+    "skew_agrees",
 ]
 
 #: Smoothing velocity of the Coulomb sign regressors [m/s].
@@ -253,7 +254,7 @@ def calibrate_observer(
     stages = {ident.chosen: ident.to_stage()}
     for i in ident.equivalent:
         fit = ident.candidates[i].fit
-        if i != ident.chosen and fit is not None:
+        if i != ident.chosen and fit is not None and skew_agrees(ident, i):
             stages[i] = fit.to_stage()
     errors = {i: _error(spectra, stage) for i, stage in stages.items()}
     chosen = min(errors, key=errors.__getitem__)
@@ -263,6 +264,36 @@ def calibrate_observer(
                               f" in {band[0]:.4g}–{band[1]:.4g} Hz")
     return Calibration(stage, (float(band[0]), float(band[1])), chosen, errors,
                        errors[ident.chosen])
+
+
+def skew_agrees(identification: Identification, index: int) -> bool:
+    """Whether a candidate's ``T_b − T_a`` agrees with the measured encoder skew.
+
+    The skew is measured without a model below the first antiresonance
+    (:func:`~cutforce.identification.frf.encoder_skew`); the identification holds the chosen
+    model to it (:data:`~cutforce.identification.select.SKEW_TOLERANCE` σ), and a candidate
+    beyond that is no model the sweep allows, however small its force-free output: its
+    table dead time trades against the mechanics (measured on the stage family:
+    ``family-0-20``'s calibration took a candidate 153 µs off the measured skew of
+    −850 ± 14 µs, and MEDOB erred by 1.49–17.5 N against 1.01–13.5 N for the chosen
+    model). True where nothing was measured.
+
+    Parameters
+    ----------
+    identification : Identification
+    index : int
+        Index into its candidates.
+
+    Returns
+    -------
+    bool
+    """
+    skew = identification.frf.skew
+    if skew is None or not math.isfinite(skew.sigma):
+        return True
+    lumped = identification.candidates[index].lumped
+    offset = lumped["table_dead_time"] - lumped["motor_dead_time"] - skew.value
+    return bool(abs(offset) <= SKEW_TOLERANCE * skew.sigma)
 
 
 def force_free_output(
