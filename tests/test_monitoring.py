@@ -228,6 +228,43 @@ def test_chipping_names_the_flute_that_cuts_less() -> None:
     assert "breakage" not in [e.kind for e in events]
 
 
+def _load_step(ratio: float, t_step: float, chip_at: float | None = None):
+    """Three flutes; the load goes to ``ratio`` within one revolution from ``t_step``, and
+    during that revolution flute 0 takes a 15 % smaller share (a depth step on the stage
+    family: the estimate's waveform changes before the template follows). From ``chip_at``
+    flute 0 is chipped: it cuts 20 % less and flute 1, the next to cut, 20 % more."""
+    rev = 60.0 / SPEED
+
+    def amplitude(t):
+        x = np.clip((t - t_step) / rev, 0.0, 1.0)[:, None]
+        during = ((t >= t_step) & (t < t_step + rev))[:, None]
+        shares = np.where(during, [[0.85, 1.075, 1.075]], 1.0)
+        if chip_at is not None:
+            shares = np.where((t >= chip_at)[:, None], [[0.8, 1.2, 1.0]], shares)
+        return (1.0 + (ratio - 1.0) * x) * shares
+
+    return amplitude
+
+
+@pytest.mark.parametrize("ratio", [1.2, 1.3])
+def test_a_load_step_that_moves_the_flute_shares_is_no_chipping(ratio: float) -> None:
+    # the template's RMS follows the step revolutions late; the revolution's mean gain
+    # (its cut against the template) does not, and a chip leaves it where it was
+    amp = _load_step(ratio, 1.5)
+    data = synthetic(3.0, flutes=3, amplitude=amp, offset=lambda t: 5.0 * amp(t), noise=0.3)
+    assert run(data, ProcessInfo(SPEED, 3)) == []
+
+
+def test_a_chip_after_a_load_step_is_still_found() -> None:
+    amp = _load_step(1.3, 1.0, chip_at=2.0)
+    data = synthetic(3.0, flutes=3, amplitude=amp, offset=lambda t: 5.0 * amp(t), noise=0.3)
+    events = run(data, ProcessInfo(SPEED, 3))
+    assert events, "no event"
+    assert events[0].kind == "chipping", events  # the first: nothing at the step
+    assert events[0].data["flute"] == 0
+    assert 2.0 - 0.05 <= events[0].time <= events[0].detected_at < 2.0 + 0.1
+
+
 def test_no_tooth_alarm_on_a_steady_cut_with_runout() -> None:
     runout = lambda t: np.tile([1.15, 0.85], (t.size, 1))  # noqa: E731
     assert run(synthetic(4.0, amplitude=runout, noise=1.5, seed=3)) == []

@@ -147,3 +147,35 @@ def test_a_chatter_alarm_before_the_onset_is_no_detection() -> None:
     assert row["alarms_before_onset"] == 2
     assert abs(row["max_latency"] - 0.05) < 1e-12
     assert row["max_frequency_error"] < 0.003
+
+
+@pytest.fixture(scope="module")
+def family_0_4_stage():
+    return identified_stage(load_preset("family-0-4"))
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_a_depth_step_on_a_stage_family_member_is_no_chipping(family_0_4_stage, seed) -> None:
+    # family-0-4's Kalman estimate (its stage identified from the default sweep) dips for a
+    # revolution at a depth step while the flute shares move, before the template follows:
+    # the chipping CUSUM passed 12 there in both parts before the revolution's own load test
+    from cutforce.estimation import EstimatorSettings
+    from cutforce.monitoring import ProcessInfo, ToolMonitor, monitor_input
+    from cutforce.observers import make_observer
+    from cutforce.simulation import catalog_machine, simulate
+
+    config = load_preset("family-0-4")
+    stage = family_0_4_stage
+    speed = 3961.0
+    plan = scenario_plan(config, "depth-step", speed, {"duration": 3.0})
+    cut = simulate(config, "cut", spindle_speed=speed, process=plan, seed=seed).without_truth()
+    settings = EstimatorSettings.for_machine(catalog_machine(config), method="kalman")
+    observer = make_observer("kalman", stage, sample_period=cut.sample_period,
+                             **settings.observer_options())  # fmt: skip
+    estimate = observer.estimate(cut)
+    monitor = ToolMonitor(ProcessInfo(speed, config.cutting.flutes), cut.sample_period,
+                          delay=estimate.delay)  # fmt: skip
+    monitor.process(monitor_input(cut, estimate))
+    events = monitor.finish().events
+    assert [e for e in events if e.kind in ("chipping", "breakage")] == [], events
+

@@ -47,6 +47,9 @@ KIND_BREAKAGE, KIND_CHIPPING = 1.0, 2.0
 LOAD_REVOLUTIONS = 4
 #: ... and revolutions of steady load before it does (the pattern settles after a change).
 SETTLE_REVOLUTIONS = 32
+#: A revolution's mean gain (its cut against the template) off 1 by more than ``steady_load``
+#: and by more than this many of its noise levels is a load change (chipping is not judged).
+REVOLUTION_SIGMA = 4.0
 #: Breakage is judged only while the load also held within twice ``breakage_load`` over this
 #: many revolutions: a cut's exit or entry builds up over many revolutions, each of them
 #: changing the load by less than the short test sees, while the flutes' shares move.

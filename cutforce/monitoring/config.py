@@ -95,7 +95,9 @@ class MonitorConfig:
         on its own (a breakage barely moves the template: the next flute takes the chip).
     steady_load : float
         Chipping is judged only while the template's RMS (the load) stays within this
-        fraction over four revolutions, and from 32 such revolutions on; during load changes
+        fraction over four revolutions and each revolution's mean tooth gain (its cut
+        against the template, which follows a step revolutions late) within this fraction
+        of 1 or four of its noise levels, and from 32 such revolutions on; during load changes
         the flute pattern is re-learned (the chipping detector is blind there: on entry, and
         for about 40 revolutions after a depth or width step).
     chipping_reference : float

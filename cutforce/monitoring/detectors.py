@@ -61,6 +61,7 @@ from cutforce.monitoring._layout import (
     P_Z,
     RECOVERY,
     REFERENCE_REVOLUTIONS,
+    REVOLUTION_SIGMA,
     S_D_T,
     S_DPTR,
     S_DVAR,
@@ -84,6 +85,7 @@ from cutforce.monitoring._layout import (
     S_PTR,
     S_REV_T,
     S_RUN,
+    S_RVAR,
     S_SETTLED,
     S_SHIFT,
     S_TRMS,
@@ -157,11 +159,14 @@ def chipping_revolution(
     ``LOAD_REVOLUTIONS``: entry, exit, depth and width steps) and for ``SETTLE_REVOLUTIONS``
     after, the usual pattern follows quickly and nothing is judged; in steady cutting it is
     held while any CUSUM runs, so that a chip stands out until it is reported, and the noise
-    level learns only in control. A flute that lost more than ``breakage_drop`` of its usual
-    share in this revolution, by more than ``breakage_sigma`` noise levels, is reported as
-    broken at once, while the load held within ``breakage_load`` (a breakage barely moves
-    it: the next flute takes the chip). The noise level is learned in gain units (the
-    shares' noise grows as the revolution's mean gain falls, on an exit for instance).
+    level learns only in control. A revolution whose mean gain leaves 1 by more than
+    ``steady_load`` and :data:`REVOLUTION_SIGMA` of its noise levels is such a change too (a
+    step the template's RMS follows revolutions late). A flute that lost more than
+    ``breakage_drop`` of its usual share in this revolution, by more than ``breakage_sigma``
+    noise levels, is reported as broken at once, while the load held within
+    ``breakage_load`` (a breakage barely moves it: the next flute takes the chip). The
+    noise level is learned in gain units (the shares' noise grows as the revolution's mean
+    gain falls, on an exit for instance).
     """
     z = flute.shape[0]
     mean = 0.0
@@ -216,7 +221,16 @@ def chipping_revolution(
     s[S_HIST_N] += 1.0
     s[S_LOAD_LONG] = (abs(trms - oldest) / trms if s[S_HIST_N] > LONG_LOAD_REVOLUTIONS
                       else math.inf)  # fmt: skip
-    steady = full and s[S_LOAD] <= par[P_LOAD]
+    # the revolution's cut against the template: a chip moves material from one flute to
+    # the next and leaves its mean gain as it was, a depth, width or feed change moves it
+    # at once, revolutions before the template's RMS follows (so does a breakage, but the
+    # breakage tests above have judged this revolution already; and so does a large chip
+    # that starts in a revolution's last tooth, once: it is then re-learned as the usual
+    # pattern, the price of no alarm at load steps, docs/monitoring.md)
+    jump = abs(mean - 1.0)
+    moved = (jump > par[P_LOAD]
+             and jump > REVOLUTION_SIGMA * math.sqrt(s[S_RVAR] / (2.0 * z)) / trms)  # fmt: skip
+    steady = full and s[S_LOAD] <= par[P_LOAD] and not moved
     # after a load change the pattern settles before it is judged (it followed with a lag)
     s[S_SETTLED] = s[S_SETTLED] + 1.0 if steady else 0.0
     settling = s[S_SETTLED] < SETTLE_REVOLUTIONS
