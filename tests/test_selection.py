@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from cutforce.cli.identify import calibration_line
 from cutforce.estimation.calibration import calibrate_observer, force_free_error, skew_agrees
 from cutforce.identification import estimate_frf, fit_frf, read_stage_file
 from cutforce.identification.select import (
@@ -189,7 +190,11 @@ def test_calibration_leaves_out_a_candidate_the_measured_skew_contradicts(
     candidates[i] = dataclasses.replace(candidates[i], lumped=lumped)
     doctored = dataclasses.replace(ident, candidates=tuple(candidates))
     assert skew_agrees(doctored, i) is kept
-    assert (i in calibrate_observer(sweep, doctored, (100.0, 900.0)).errors) is kept
+    cal = calibrate_observer(sweep, doctored, (100.0, 900.0))
+    assert (i in cal.errors) is kept
+    assert (i in cal.skew_excluded) is not kept
+    assert ("left out: T_b − T_a off the measured encoder skew"
+            in calibration_line(doctored, cal)) is not kept
     assert skew_agrees(dataclasses.replace(ident, frf=dataclasses.replace(ident.frf, skew=None)), i)
 
 

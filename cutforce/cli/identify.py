@@ -211,13 +211,19 @@ def calibration_line(ident: Identification, cal: Calibration) -> str:
     label = escape(ident.candidates[cal.chosen].label)
     band = f"{cal.band[0]:.4g}–{cal.band[1]:.4g} Hz"
     err = cal.errors[cal.chosen]
+    left_out = ""
+    if cal.skew_excluded:
+        n = len(cal.skew_excluded)
+        left_out = (f"; {n} equivalent model{'s' if n > 1 else ''} left out: T_b − T_a off the"
+                    " measured encoder skew")
     if cal.chosen == ident.chosen:
         return (f"calibration: MEDOB keeps the chosen model {label}: its force-free output in"
-                f" {band} is the smallest of the equivalent models ({err:.3g} of the thrust)")
+                f" {band} is the smallest of the equivalent models ({err:.3g} of the thrust)"
+                + left_out)
     return (f"calibration: MEDOB uses {label} (T_a {1e3 * cal.stage.motor_dead_time:.3f} ms,"
             f" T_b {1e3 * cal.stage.table_dead_time:.3f} ms): its force-free output in {band}"
             f" is {err:.3g} of the thrust against {cal.identified_error:.3g} for the chosen"
-            " model, which the Kalman observer keeps")
+            " model, which the Kalman observer keeps" + left_out)
 
 
 def observer_table(trace: Trace, machine: Machine, stage_file: StageFile,

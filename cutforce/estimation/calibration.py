@@ -111,6 +111,9 @@ class Calibration:
         :func:`force_free_error` of every candidate considered.
     identified_error : float
         The same for the identification's own choice.
+    skew_excluded : tuple of int
+        Equivalent candidates left out because their ``T_b − T_a`` contradicts the
+        measured encoder skew (:func:`skew_agrees`).
     """
 
     stage: StageParameters
@@ -118,6 +121,7 @@ class Calibration:
     chosen: int
     errors: dict[int, float]
     identified_error: float
+    skew_excluded: tuple[int, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -252,10 +256,12 @@ def calibrate_observer(
     ident = identification
     spectra = _spectra(sweep, ident.fit.machine.screw_lead, band)
     stages = {ident.chosen: ident.to_stage()}
-    for i in ident.equivalent:
-        fit = ident.candidates[i].fit
-        if i != ident.chosen and fit is not None and skew_agrees(ident, i):
-            stages[i] = fit.to_stage()
+    others = [i for i in ident.equivalent
+              if i != ident.chosen and ident.candidates[i].fit is not None]  # fmt: skip
+    excluded = tuple(i for i in others if not skew_agrees(ident, i))
+    for i in others:
+        if i not in excluded:
+            stages[i] = ident.candidates[i].fit.to_stage()  # type: ignore[union-attr]
     errors = {i: _error(spectra, stage) for i, stage in stages.items()}
     chosen = min(errors, key=errors.__getitem__)
     stage = stages[chosen]
@@ -263,7 +269,7 @@ def calibrate_observer(
         stage = stage.replace(source=f"{stage.source}; chosen by the force-free observer output"
                               f" in {band[0]:.4g}–{band[1]:.4g} Hz")
     return Calibration(stage, (float(band[0]), float(band[1])), chosen, errors,
-                       errors[ident.chosen])
+                       errors[ident.chosen], excluded)
 
 
 def skew_agrees(identification: Identification, index: int) -> bool:
