@@ -256,12 +256,11 @@ def calibrate_observer(
     ident = identification
     spectra = _spectra(sweep, ident.fit.machine.screw_lead, band)
     stages = {ident.chosen: ident.to_stage()}
-    others = [i for i in ident.equivalent
-              if i != ident.chosen and ident.candidates[i].fit is not None]  # fmt: skip
-    excluded = tuple(i for i in others if not skew_agrees(ident, i))
-    for i in others:
-        if i not in excluded:
-            stages[i] = ident.candidates[i].fit.to_stage()  # type: ignore[union-attr]
+    fits = {i: ident.candidates[i].fit for i in ident.equivalent if i != ident.chosen}
+    excluded = tuple(i for i, fit in fits.items() if fit is not None and not skew_agrees(ident, i))
+    for i, fit in fits.items():
+        if fit is not None and i not in excluded:
+            stages[i] = fit.to_stage()
     errors = {i: _error(spectra, stage) for i, stage in stages.items()}
     chosen = min(errors, key=errors.__getitem__)
     stage = stages[chosen]
