@@ -24,10 +24,8 @@ import numpy as np
 import scipy.optimize
 
 from cutforce.estimation.calibration import calibrate_observer
-from cutforce.estimation.friction import build_friction_map
 from cutforce.evaluation.metrics import error_std
 from cutforce.identification.select import identify_stage
-from cutforce.observers import make_observer
 from cutforce.simulation import catalog_machine, load_preset, simulate
 from cutforce.studies import robustness as rb  # the study's own seeds and settings
 from cutforce.studies.reference import reference_stage
@@ -77,14 +75,9 @@ def main(cases: list[str]) -> None:
                        duration=job.cut_duration, seed=rb._seed(0, index, speed, rb.IDLE_RUNS + 1))
         cutoff = rb.comparison_cutoff(speed / 60.0 * config.cutting.flutes)
         window = tuple(cut.meta.extra["cut_window"])
-        settings = rb._settings("medob", machine, job)
 
-        def estimate(s, idle=idle, cut=cut, settings=settings, job=job, machine=machine):
-            extra = rb._extra("medob", s, machine, job)
-            fmap = build_friction_map(idle, s, settings, discard=rb.DISCARD_RUNS, **extra)
-            observer = make_observer("medob", s, friction=fmap, sample_period=cut.sample_period,
-                                     **{**settings.observer_options(), **extra})  # fmt: skip
-            return observer.estimate(cut.without_truth())
+        def estimate(s, idle=idle, cut=cut, machine=machine, job=job):
+            return rb._estimate("medob", s, idle, cut, machine, job)
 
         def best(e, window=window, cutoff=cutoff):
             def err(d, e=e):

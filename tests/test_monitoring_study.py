@@ -178,4 +178,3 @@ def test_a_depth_step_on_a_stage_family_member_is_no_chipping(family_0_4_stage, 
     monitor.process(monitor_input(cut, estimate))
     events = monitor.finish().events
     assert [e for e in events if e.kind in ("chipping", "breakage")] == [], events
-

@@ -43,7 +43,7 @@ import numpy as np
 import scipy.optimize
 import scipy.signal
 
-from cutforce.identification.select import SKEW_TOLERANCE, Identification
+from cutforce.identification.select import Identification, within_skew
 from cutforce.observers.base import ForceObserver
 from cutforce.observers.lag import current_response_model
 from cutforce.stage import StageParameters
@@ -256,11 +256,15 @@ def calibrate_observer(
     ident = identification
     spectra = _spectra(sweep, ident.fit.machine.screw_lead, band)
     stages = {ident.chosen: ident.to_stage()}
-    fits = {i: ident.candidates[i].fit for i in ident.equivalent if i != ident.chosen}
-    excluded = tuple(i for i, fit in fits.items() if fit is not None and not skew_agrees(ident, i))
-    for i, fit in fits.items():
-        if fit is not None and i not in excluded:
+    excluded: list[int] = []
+    for i in ident.equivalent:
+        fit = ident.candidates[i].fit
+        if i == ident.chosen or fit is None:
+            continue
+        if skew_agrees(ident, i):
             stages[i] = fit.to_stage()
+        else:
+            excluded.append(i)
     errors = {i: _error(spectra, stage) for i, stage in stages.items()}
     chosen = min(errors, key=errors.__getitem__)
     stage = stages[chosen]
@@ -268,7 +272,7 @@ def calibrate_observer(
         stage = stage.replace(source=f"{stage.source}; chosen by the force-free observer output"
                               f" in {band[0]:.4g}–{band[1]:.4g} Hz")
     return Calibration(stage, (float(band[0]), float(band[1])), chosen, errors,
-                       errors[ident.chosen], excluded)
+                       errors[ident.chosen], tuple(excluded))
 
 
 def skew_agrees(identification: Identification, index: int) -> bool:
@@ -276,7 +280,7 @@ def skew_agrees(identification: Identification, index: int) -> bool:
 
     The skew is measured without a model below the first antiresonance
     (:func:`~cutforce.identification.frf.encoder_skew`); the identification holds the chosen
-    model to it (:data:`~cutforce.identification.select.SKEW_TOLERANCE` σ), and a candidate
+    model to it (:func:`~cutforce.identification.select.within_skew`), and a candidate
     beyond that is no model the sweep allows, however small its force-free output: its
     table dead time trades against the mechanics (measured on the stage family:
     ``family-0-20``'s calibration took a candidate 153 µs off the measured skew of
@@ -296,9 +300,7 @@ def skew_agrees(identification: Identification, index: int) -> bool:
     skew = identification.frf.skew
     if skew is None or not math.isfinite(skew.sigma):
         return True
-    lumped = identification.candidates[index].lumped
-    offset = lumped["table_dead_time"] - lumped["motor_dead_time"] - skew.value
-    return bool(abs(offset) <= SKEW_TOLERANCE * skew.sigma)
+    return within_skew(skew, identification.candidates[index].lumped)
 
 
 def force_free_output(

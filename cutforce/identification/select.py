@@ -56,6 +56,7 @@ from cutforce.identification.fit import fit_frf, start_fit
 from cutforce.identification.frf import (
     DEFAULT_COHERENCE_THRESHOLD,
     FRF,
+    EncoderSkew,
     encoder_skew,
     estimate_frf,
 )
@@ -87,6 +88,7 @@ __all__ = [
     "lumped_values",
     "select_model",
     "significant_pairs",
+    "within_skew",
 ]
 
 #: Bins per held-out block and the period of held-out blocks (every fourth: 25 %).
@@ -122,6 +124,24 @@ MAX_MASSES = 5
 #: (10⁻¹² on the sweep current changed it on 6 of 30 stage-family members; 2 with 150 and
 #: :data:`PARSIMONY`).
 CANDIDATE_NFEV = 150
+
+
+def within_skew(skew: EncoderSkew, lumped: dict[str, float]) -> bool:
+    """Whether lumped dead times put ``T_b − T_a`` within :data:`SKEW_TOLERANCE` σ of ``skew``.
+
+    Parameters
+    ----------
+    skew : EncoderSkew
+        The measured encoder skew (:func:`~.frf.encoder_skew`).
+    lumped : dict of str to float
+        With ``motor_dead_time`` and ``table_dead_time`` [s].
+
+    Returns
+    -------
+    bool
+    """
+    offset = lumped["table_dead_time"] - lumped["motor_dead_time"] - skew.value
+    return bool(abs(offset) <= SKEW_TOLERANCE * skew.sigma)
 
 
 def determined(value: float, sigma: float, limit: float = UNDETERMINED_SPLIT) -> bool:
@@ -464,7 +484,7 @@ def select_model(
     ident = _select(dataclasses.replace(frf, skew=skew), machine, features, coherent_band, quick)
     free = ident.lumped["table_dead_time"] - ident.lumped["motor_dead_time"]
     skew = dataclasses.replace(skew, free=free)
-    if quick or abs(free - skew.value) <= SKEW_TOLERANCE * skew.sigma:
+    if quick or within_skew(skew, ident.lumped):
         # (the quick look only times the sweep's friction estimate: holding the skew there
         # moved the friction taken out, and with it the final model, on 12 of 30 members
         # of the stage family whose final fits agree with the measured skew)

@@ -40,7 +40,7 @@ import os
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -71,6 +71,9 @@ from cutforce.simulation.family import family_name
 from cutforce.stage import StageParameters
 from cutforce.studies.common import IDLE_RUNS
 from cutforce.studies.reference import reference_stage, true_lumped
+
+if TYPE_CHECKING:
+    from cutforce.observers.base import ForceEstimate
 
 __all__ = [
     "ROBUSTNESS_METHODS",
@@ -355,15 +358,21 @@ def _options(method: str, stage: StageParameters, machine: Machine, job: _Job) -
             **_extra(method, stage, machine, job)}
 
 
-def _score(method: str, stage: StageParameters, idle: list, cut, machine: Machine, job: _Job,
-           cutoff: float) -> float:
+def _estimate(method: str, stage: StageParameters, idle: list, cut, machine: Machine,
+              job: _Job) -> ForceEstimate:
+    """One estimator of the study on ``cut``: its friction map from ``idle``, no truth."""
     settings, extra = _settings(method, machine, job), _extra(method, stage, machine, job)
     fmap = build_friction_map(idle, stage, settings, discard=DISCARD_RUNS, **extra)
     observed = cut.without_truth()
     observer = make_observer(method, stage, friction=fmap, sample_period=observed.sample_period,
                              **{**settings.observer_options(), **extra})
-    return error_std(observer.estimate(observed), tuple(cut.meta.extra["cut_window"]),
-                     cutoff=cutoff)
+    return observer.estimate(observed)
+
+
+def _score(method: str, stage: StageParameters, idle: list, cut, machine: Machine, job: _Job,
+           cutoff: float) -> float:
+    return error_std(_estimate(method, stage, idle, cut, machine, job),
+                     tuple(cut.meta.extra["cut_window"]), cutoff=cutoff)
 
 
 def _kalman_choice(
